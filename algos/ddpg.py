@@ -41,6 +41,7 @@ from algos.config import DDPGConfig
 from algos.maths import polyak_update
 from algos.networks import QCritic, build_deterministic_actor
 from algos.normalizer import RunningMeanStd
+from algos.optim import make_adam
 from algos.policy import DeterministicActorPolicy, make_weights
 from algos.storage import ReplayBuffer, TransitionBatch
 from algos.transfer import (
@@ -86,8 +87,8 @@ def compute_loss_critic(
 def compute_loss_actor(actor: nn.Module, critic: nn.Module, obs: torch.Tensor) -> torch.Tensor:
     """``-mean Q(s, mu(s))``: minimizing it follows the deterministic policy gradient (Silver et al. 2014).
 
-    Shapes: obs (B, D) normalized -> scalar. Gradients reach the critic's parameters too; the caller only
-    steps the actor's optimizer and zeroes the critic's gradients before its own step.
+    Shapes: obs (B, D) normalized -> scalar. The caller differentiates it with respect to the actor's
+    parameters only (``backward(inputs=...)``), so no gradient of the critic's weights is computed.
     """
     return -critic(obs, actor(obs)).mean()
 
@@ -163,9 +164,10 @@ class DDPG:
         self.critic_target = copy.deepcopy(self.critic)
         for p in list(self.actor_target.parameters()) + list(self.critic_target.parameters()):
             p.requires_grad_(False)
+        self._actor_params = trainable_parameters(self.actor)
         # Optimizers see trainable parameters only, so frozen layers get neither Adam moments nor decay.
-        self.actor_optim = torch.optim.Adam(trainable_parameters(self.actor), lr=cfg.actor_lr)
-        self.critic_optim = torch.optim.Adam(
+        self.actor_optim = make_adam(trainable_parameters(self.actor), lr=cfg.actor_lr)
+        self.critic_optim = make_adam(
             trainable_parameters(self.critic), lr=cfg.critic_lr, weight_decay=cfg.critic_weight_decay
         )
 
@@ -322,10 +324,11 @@ class DDPG:
             if n_d > 0:
                 actor_loss = compute_loss_actor(self.actor, self.critic, mb["obs"][:n_d])
                 self.actor_optim.zero_grad(set_to_none=True)
-                actor_loss.backward()
+                # Only the actor's gradients: autograd then skips the critic's weight gradients (a third
+                # of the critic's backward pass) and leaves the critic's .grad untouched.
+                actor_loss.backward(inputs=self._actor_params)
                 self._clip(self.actor)
                 self.actor_optim.step()
-                self.critic_optim.zero_grad(set_to_none=True)  # drop the actor loss' critic gradients
                 self.actor_steps += 1
                 actor_loss_value = float(actor_loss.detach())
             self._polyak(self.critic_target, self.critic)

@@ -190,12 +190,19 @@ def polyak_update(target: Iterable[torch.Tensor], source: Iterable[torch.Tensor]
     """
     if not 0.0 <= tau <= 1.0:
         raise ValueError(f"tau={tau!r} is outside the allowed range [0, 1]")
+    blend_t: list[torch.Tensor] = []
+    blend_s: list[torch.Tensor] = []
     with torch.no_grad():
         for t, s in zip(target, source, strict=True):
             if tau == 1.0 or (isinstance(s, torch.nn.Parameter) and not s.requires_grad):
                 t.copy_(s)
             elif tau > 0.0:
-                t.mul_(1.0 - tau).add_(s, alpha=tau)
+                blend_t.append(t)
+                blend_s.append(s)
+        if blend_t:
+            # t + tau * (s - t) for all tensors in one multi-tensor kernel (the per-tensor loop costs
+            # more than the arithmetic for a 400-300 network).
+            torch._foreach_lerp_(blend_t, blend_s, tau)
 
 
 def explained_variance(y_pred: torch.Tensor, y_true: torch.Tensor) -> float:

@@ -20,6 +20,13 @@ One :meth:`TRPO.update` on a (T, N) batch collected with the current weights:
    normalizer when ``normalize_values``).
 7. Observation statistics updated with this batch's raw observations (for the next broadcast).
 
+Deferred value fit (``update(batch, defer_value_fit=True)``): step 6 is stored instead of run, and
+:meth:`TRPO.finish_update` runs it later. The policy weights for the next collection do not depend
+on it (step 6 changes only ``vf``, whose next use is step 2 of the *next* update), so a distributed
+learner can hand out the new weights first and fit the value net while the workers collect. Every
+method that reads ``vf`` or the generators (:meth:`update`, :meth:`state_dict`, ...) finishes a
+pending fit first, so the result is bitwise the same as the sequential order.
+
 Shapes: obs (T, N, D) -> flattened (B = T*N, D); actions (B, A); all per-sample scalars (B,).
 
 Only parameters with ``requires_grad`` (see :mod:`algos.transfer`) enter the flat parameter
@@ -52,6 +59,7 @@ from algos.maths import (
 )
 from algos.networks import build_gaussian_policy, build_value_function, gaussian_kl, gaussian_log_prob
 from algos.normalizer import RunningMeanStd
+from algos.optim import make_adam
 from algos.policy import GaussianActorPolicy, make_weights
 from algos.storage import TransitionBatch
 
@@ -110,6 +118,8 @@ class TRPO:
         self.total_steps = 0
         self._residual = False
         self._frozen: list[str] = []
+        #: (normalized obs, returns) of an update whose value fit (step 6) was deferred.
+        self._pending_value_fit: tuple[torch.Tensor, torch.Tensor] | None = None
         self._build_optimizer()
 
     # ------------------------------------------------------------------------------------------
@@ -118,7 +128,7 @@ class TRPO:
 
     def _build_optimizer(self) -> None:
         params = transfer.trainable_parameters(self.vf)
-        self.vf_opt = torch.optim.Adam(params, lr=self.config.value_lr) if params else None
+        self.vf_opt = make_adam(params, lr=self.config.value_lr) if params else None
 
     def _norm_obs(self, obs: np.ndarray) -> torch.Tensor:
         obs = np.asarray(obs, np.float32)
@@ -154,7 +164,7 @@ class TRPO:
     # update
     # ------------------------------------------------------------------------------------------
 
-    def update(self, batch: TransitionBatch) -> dict[str, float]:
+    def update(self, batch: TransitionBatch, defer_value_fit: bool = False) -> dict[str, float]:
         """One TRPO iteration on ``batch`` (collected with the current weights). Returns metrics:
 
         kl, entropy, surrogate_gain, linesearch_steps, step_accepted, value_loss,
@@ -166,7 +176,11 @@ class TRPO:
         g . step of the full step; ``value_loss`` the last epoch's MSE (in standardized return
         units when ``normalize_values``); ``explained_variance`` of the *pre-update* values
         against the GAE returns (Spinning Up / baselines convention).
+
+        With ``defer_value_fit`` the value fit (step 6) is left for :meth:`finish_update`, which
+        returns ``value_loss``; the policy, the normalizers' use and the counters are final already.
         """
+        self.finish_update()
         if not isinstance(batch, TransitionBatch):
             raise ValueError(f"batch must be a TransitionBatch, got {type(batch).__name__}")
         if batch.obs_dim != self.obs_dim or batch.act_dim != self.act_dim:
@@ -213,18 +227,30 @@ class TRPO:
         # -- 3.-5. policy step --------------------------------------------------------------------
         metrics = self._policy_step(obs, acts, adv_used)
 
-        # -- 6. value fit -------------------------------------------------------------------------
-        metrics["value_loss"] = self._fit_value(obs, returns)
         metrics["explained_variance"] = explained_variance(values, returns)
         metrics["advantage_mean"] = float(adv.mean())
         metrics["return_mean"] = float(returns.mean())
 
         # -- 7. observation statistics for the next collection ------------------------------------
+        # (the value fit below uses ``obs`` normalized before this update, in either order)
         if self.obs_norm is not None:
             self.obs_norm.update(obs_raw)
         self.iterations += 1
         self.total_steps += b
+
+        # -- 6. value fit (now, or at the next finish_update) -------------------------------------
+        self._pending_value_fit = (obs, returns)
+        if not defer_value_fit:
+            metrics.update(self.finish_update())
         return metrics
+
+    def finish_update(self) -> dict[str, float]:
+        """Run a deferred value fit (step 6); ``{"value_loss": ...}``, or ``{}`` when none is pending."""
+        if self._pending_value_fit is None:
+            return {}
+        obs, returns = self._pending_value_fit
+        self._pending_value_fit = None
+        return {"value_loss": self._fit_value(obs, returns)}
 
     def _policy_step(self, obs: torch.Tensor, acts: torch.Tensor, adv: torch.Tensor) -> dict[str, float]:
         cfg = self.config
@@ -353,6 +379,7 @@ class TRPO:
         Raises:
             ValueError: observation/action sizes differ (both named), or a layer name is unknown.
         """
+        self.finish_update()
         src = transfer.find_algo_state(transfer.read_state(path_or_state), ("pi", "vf"))
         pi_state = transfer.to_tensor_state(src["pi"])
         transfer.check_io_sizes(
@@ -399,7 +426,9 @@ class TRPO:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly: networks, optimizer, normalizers, counters,
         generators, and the transfer structure (residual head, frozen names). Only plain
-        containers, tensors and NumPy arrays (safe for ``torch.load(weights_only=True)``)."""
+        containers, tensors and NumPy arrays (safe for ``torch.load(weights_only=True)``).
+        A deferred value fit is finished first."""
+        self.finish_update()
         return {
             "pi": {k: v.detach().cpu().clone() for k, v in self.pi.state_dict().items()},
             "vf": {k: v.detach().cpu().clone() for k, v in self.vf.state_dict().items()},
@@ -417,6 +446,7 @@ class TRPO:
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore :meth:`state_dict` output (architecture changes of transfer are replayed)."""
         state = transfer.read_state(state)
+        self._pending_value_fit = None
         if state.get("residual") and not self._residual:
             self._make_residual()
         self.pi.load_state_dict(transfer.to_tensor_state(state["pi"]))

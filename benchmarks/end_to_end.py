@@ -64,7 +64,8 @@ def ours(algo: str, args, logdir: Path) -> dict:
     common = {
         "name": f"bench_{algo}",
         "env": {"id": args.env},
-        "workers": {"num_workers": args.workers, "envs_per_worker": 1, "cpus_per_worker": 1.0},
+        "workers": {"num_workers": args.workers, "envs_per_worker": args.envs_per_worker,
+                    "cpus_per_worker": 1.0},
         "checkpoint": {"every": 0, "keep": 1},
         "logging": {"logdir": str(logdir)},
     }
@@ -194,6 +195,8 @@ def main() -> None:
     ap.add_argument("--env", default="Ant-v5")
     ap.add_argument("--algos", default="trpo,ddpg")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--envs-per-worker", type=int, default=1,
+                    help="envs stepped by each of our rollout workers (SB3 always steps one env)")
     ap.add_argument("--trpo-batch", type=int, default=2048)
     ap.add_argument("--trpo-steps", type=int, default=5 * 2048)
     ap.add_argument("--ddpg-steps", type=int, default=3000)

@@ -313,6 +313,8 @@ class Learner:
         self.algo = make_algorithm(spec, device=self.device)
         self.version = 0
         self.num_updates = 0
+        #: metrics of a deferred fit that state_dict() had to finish early, for the next finish_update()
+        self._finished: dict[str, float] = {}
         if spec.pretrained:
             self.load_pretrained(spec.pretrained, spec.freeze, spec.residual, spec.load_critic)
 
@@ -344,16 +346,37 @@ class Learner:
     def get_device(self) -> str:
         return self.device
 
-    def update(self, *batches) -> dict[str, float]:
-        """One algorithm update on the joined batches; returns its metrics plus ``learner/update_time``."""
+    def update(self, *batches, defer_value_fit: bool = False) -> dict[str, float]:
+        """One algorithm update on the joined batches; returns its metrics plus ``learner/update_time``.
+
+        ``defer_value_fit`` (TRPO only): leave the value fit for :meth:`finish_update`, which the driver
+        queues right after fetching the new weights, so the fit runs while the workers collect.
+        """
         batch = _writable(concat_batches(batches))
         t0 = time.perf_counter()
-        metrics = self.algo.update(batch)
+        if defer_value_fit and hasattr(self.algo, "finish_update"):
+            metrics = self.algo.update(batch, defer_value_fit=True)
+        else:
+            metrics = self.algo.update(batch)
         elapsed = time.perf_counter() - t0
         self.version += 1
         self.num_updates += 1
         out = {k: float(v) for k, v in dict(metrics or {}).items() if _is_number(v)}
         out["learner/update_time"] = elapsed
+        return out
+
+    def finish_update(self) -> dict[str, float]:
+        """Finish a deferred part of the last update (TRPO's value fit); its metrics plus
+        ``learner/update_time`` (``{}`` when nothing was pending)."""
+        finish = getattr(self.algo, "finish_update", None)
+        out, self._finished = self._finished, {}
+        if finish is None:
+            return out
+        t0 = time.perf_counter()
+        metrics = finish()
+        if metrics:
+            out.update({k: float(v) for k, v in dict(metrics).items() if _is_number(v)})
+            out["learner/update_time"] = out.get("learner/update_time", 0.0) + time.perf_counter() - t0
         return out
 
     def get_weights(self) -> tuple[int, dict]:
@@ -368,6 +391,8 @@ class Learner:
         """
         import torch
 
+        # A checkpoint holds the finished update; its metrics still reach the driver's next finish_update.
+        self._finished = self.finish_update()
         if "include_replay" in inspect.signature(self.algo.state_dict).parameters:
             algo_state = self.algo.state_dict(include_replay=include_replay)
         else:

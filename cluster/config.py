@@ -194,9 +194,13 @@ class TrainConfig:
     """DDPG only: a worker pulls fresh actor weights every this many chunks."""
     device: str = "cpu"
     """Learner device: ``cpu`` or ``cuda`` (falls back to cpu with a warning when no GPU exists)."""
+    learner_threads: int = 1
+    """torch intra-op threads of the learner. 1 suits TRPO (workers use the cores); DDPG is learner-bound
+    (one gradient step per env step), so a machine with a spare core should give it 2."""
 
     def __post_init__(self) -> None:
         _check_range("train", "total_steps", self.total_steps, 1, None)
+        _check_range("train", "learner_threads", self.learner_threads, 1, 256)
         _check_range("train", "steps_per_iteration", self.steps_per_iteration, 1, None)
         _check_range("train", "seed", self.seed, 0, 2**31 - 1)
         _check_range("train", "chunk_steps", self.chunk_steps, 1, None)

@@ -7,9 +7,15 @@ TRPO, synchronous (on-policy: every sample must come from the current weights)::
 
     repeat until train.total_steps env steps:
         weights = learner.get_weights()          one object in the store, its ref sent to every worker
+        learner.finish_update()                  previous value fit, overlapping the collection below
         (batch_i, meta_i) = worker_i.sample(T)   T = steps_per_iteration / (num_workers * envs_per_worker)
-        metrics = learner.update(batch_0, ..., batch_W-1)   batch refs go straight to the learner
+        metrics = learner.update(batch_0, ..., batch_W-1, defer_value_fit=True)   batch refs go
+                                                 straight to the learner; the policy step is final
         curriculum.update(episodes); levels -> workers; TensorBoard; checkpoint every N iterations
+
+    The value fit of update k only changes the value net, first read by update k + 1, so running it
+    while the workers collect batch k + 1 is bitwise the same as running it inside update k
+    (algos/trpo.py, "Deferred value fit"); its ``value_loss`` is logged at update k's step.
 
 DDPG, asynchronous (off-policy: slightly stale weights are fine)::
 
@@ -337,7 +343,7 @@ class _Run:
         learner_spec = LearnerSpec(
             algo=algo, algo_config=cfg.algo.config, obs_dim=obs_dim, act_dim=act_dim,
             action_low=tuple(float(x) for x in low), action_high=tuple(float(x) for x in high),
-            device=cfg.train.device, seed=cfg.train.seed,
+            device=cfg.train.device, seed=cfg.train.seed, torch_threads=cfg.train.learner_threads,
         )
         learner_cpus, learner_gpus = self._check_resources()
         self.learner = remote_learner_class(num_cpus=learner_cpus, num_gpus=learner_gpus).remote(learner_spec)
@@ -571,9 +577,13 @@ def _trpo_loop(run: _Run) -> None:
     cfg = run.cfg
     pool = run.pool
     steps_per_env = cfg.train.steps_per_iteration // cfg.workers.num_envs
+    prev_step: int | None = None  # env step of the update whose value fit is pending on the learner
     while run.counters.total_steps < cfg.train.total_steps:
         t0 = time.perf_counter()
         version_ref, weights_ref = run.weights()
+        # Queued behind get_weights on the learner: the previous update's value fit runs while the
+        # workers collect with the new weights (the weights do not depend on it; algos/trpo.py).
+        finish_ref = run.learner.finish_update.remote()
         version = run.learner_get(version_ref)
         pool.set_weights(weights_ref, version)
         pending = {i: pool.submit(i, steps_per_env) for i in range(len(pool))}
@@ -590,8 +600,15 @@ def _trpo_loop(run: _Run) -> None:
             accepted[i] = (batch_ref, meta)
             run.show_progress(sum(m["steps"] for _, m in accepted.values()))
         order = sorted(accepted)
-        metrics = run.learner_get(run.learner.update.remote(*[accepted[i][0] for i in order]))
-        update_time = metrics.pop("learner/update_time", float("nan"))
+        # The previous update's value fit ran during this collection: log it at that update's step.
+        finished = run.learner_get(finish_ref)
+        value_fit_time = finished.pop("learner/update_time", 0.0)
+        if finished and prev_step is not None:
+            run.tb.metrics(finished, prev_step)
+        metrics = run.learner_get(run.learner.update.remote(*[accepted[i][0] for i in order],
+                                                            defer_value_fit=True))
+        # learner time spent in this iteration: this policy step plus the overlapped value fit
+        update_time = metrics.pop("learner/update_time", float("nan")) + value_fit_time
         metas = [accepted[i][1] for i in order]
         run.counters.iteration += 1
         run.counters.updates += 1
@@ -599,8 +616,14 @@ def _trpo_loop(run: _Run) -> None:
         run.curriculum_step(episodes)
         run.log_iteration(episodes, metrics, update_time, time.perf_counter() - t0,
                           steps=sum(m["steps"] for m in metas), alive=len(metas))
+        prev_step = run.counters.total_steps
         run.maybe_video()
         run.maybe_checkpoint()
+    if prev_step is not None:
+        finished = run.learner_get(run.learner.finish_update.remote())
+        finished.pop("learner/update_time", None)
+        if finished:
+            run.tb.metrics(finished, prev_step)
 
 
 def _ddpg_loop(run: _Run) -> None:

@@ -127,6 +127,31 @@ def test_state_dict_resumes_exactly_through_weights_only_checkpoint():
     assert np.array_equal(a.act(batch2.obs[0]), b.act(batch2.obs[0]))
 
 
+def test_deferred_value_fit_is_bitwise_the_sequential_update():
+    """update(defer_value_fit=True) + finish_update() later == update(): the driver's overlap is exact."""
+    seq, col = _setup(seed=5)
+    dfr, _ = _setup(seed=5)
+    batches = []
+    for _ in range(3):
+        col.set_weights(seq.policy_weights())
+        batches.append(col.collect(64)[0])
+    for i, batch in enumerate(batches):
+        m_seq = seq.update(batch)
+        m_dfr = dfr.update(batch, defer_value_fit=True)
+        assert "value_loss" not in m_dfr and m_dfr == {k: v for k, v in m_seq.items() if k != "value_loss"}
+        # the next collection's weights are final before the value fit runs
+        for k, v in seq.policy_weights().items():
+            assert np.array_equal(v, dfr.policy_weights()[k]), k
+        if i == 0:
+            assert dfr.finish_update() == {"value_loss": m_seq["value_loss"]}
+            assert dfr.finish_update() == {}  # nothing pending any more
+        # i >= 1: the next update (or state_dict) finishes the pending fit itself
+    state = dfr.state_dict()
+    for pa, pb in zip(seq.modules.parameters(), dfr.modules.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    assert state["iterations"] == 3 and dfr.finish_update() == {}
+
+
 def test_worker_policy_matches_learner_and_weights_are_numpy():
     algo, col = _setup()
     batch, _ = col.collect(64)
