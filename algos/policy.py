@@ -14,6 +14,13 @@ Weights dict layout (shared by both classes)::
 Both policies are deterministic functions of (weights, obs, their own generator): the Gaussian
 policy draws its noise from a NumPy generator seeded at construction or through :meth:`seed`
 (the collector seeds it with its own seed), never from global state.
+
+Forward pass: a worker evaluates its policy once per env step on a handful of observations, where
+torch's per-operator dispatch costs more than the arithmetic. When the actor's network is a plain
+:class:`~algos.networks.MLP` with tanh or relu hidden layers, the policy therefore keeps a NumPy copy
+of its layers (rebuilt by every :meth:`load_weights`) and evaluates that: the same float32 affine
+maps and activations, equal to the torch module up to float32 rounding (tested). Any other network
+(e.g. the residual head of transfer learning) runs through torch.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.networks import DeterministicActor, GaussianPolicy
+from algos.networks import MLP, DeterministicActor, GaussianPolicy
 from algos.normalizer import RunningMeanStd
 from algos.transfer import TrunkResidual, residualize
 
@@ -62,6 +69,12 @@ class _PolicyBase:
             p.requires_grad_(False)
         self.obs_norm = copy.deepcopy(obs_norm) if obs_norm is not None else None
         self.rng = np.random.default_rng(seed)
+        self._layers: list[tuple[np.ndarray, np.ndarray, str]] | None = None
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Rebuild the NumPy copy of the network after the weights changed (see module docstring)."""
+        self._layers = numpy_layers(getattr(self.actor, "net", None))
 
     def seed(self, seed: int) -> None:
         """Reseed the noise generator (worker i: base seed + i)."""
@@ -86,14 +99,24 @@ class _PolicyBase:
                     "weights carry no obs_norm/* statistics but this policy normalizes observations"
                 )
             self.obs_norm.load_state_dict(st)
+        self._refresh()
 
-    def _prep(self, obs: np.ndarray) -> torch.Tensor:
+    def _normalized(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         if obs.ndim != 2:
             raise ValueError(f"obs must have shape (N, D), got {obs.shape}")
         if self.obs_norm is not None:
             obs = self.obs_norm.normalize(obs)
-        return torch.from_numpy(obs)
+        return obs
+
+    def _prep(self, obs: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(self._normalized(obs))
+
+    def _net_out(self, obs: np.ndarray) -> np.ndarray | None:
+        """The network's (N, out) output via the NumPy copy, or None when there is none."""
+        if self._layers is None:
+            return None
+        return run_numpy_layers(self._layers, self._normalized(obs))
 
 
 class GaussianActorPolicy(_PolicyBase):
@@ -118,15 +141,22 @@ class GaussianActorPolicy(_PolicyBase):
         self.action_low = None if action_low is None else np.asarray(action_low, np.float32)
         self.action_high = None if action_high is None else np.asarray(action_high, np.float32)
 
+    def _refresh(self) -> None:
+        super()._refresh()
+        self._std = np.exp(self.actor.log_std.detach().cpu().numpy()).astype(np.float32)
+
     def sample(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """(N, D) -> (executed (N, A) clipped to the box, raw (N, A) unclipped sample)."""
-        with torch.inference_mode():
-            mean, log_std = self.actor(self._prep(obs))
-        mean = mean.numpy()
+        mean = self._net_out(obs)
+        if mean is not None:
+            std = self._std
+        else:
+            with torch.inference_mode():
+                mean_t, log_std = self.actor(self._prep(obs))
+            mean, std = mean_t.numpy(), np.exp(log_std.numpy())
         if deterministic:
             raw = mean.astype(np.float32)
         else:
-            std = np.exp(log_std.numpy())
             raw = (mean + std * self.rng.standard_normal(mean.shape)).astype(np.float32)
         executed = raw if self.action_low is None else np.clip(raw, self.action_low, self.action_high)
         return executed.astype(np.float32), raw
@@ -153,7 +183,53 @@ class DeterministicActorPolicy(_PolicyBase):
         a = self.act(obs)
         return a, a
 
+    def _refresh(self) -> None:
+        super()._refresh()
+        self._center = self.actor.center.numpy().astype(np.float32)
+        self._half_range = self.actor.half_range.numpy().astype(np.float32)
+
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """(N, D) -> (N, A) inside the box."""
+        out = self._net_out(obs)
+        if out is not None:
+            return (self._center + self._half_range * np.tanh(out)).astype(np.float32)
         with torch.inference_mode():
             return self.actor(self._prep(obs)).numpy().astype(np.float32)
+
+
+_NUMPY_ACTIVATIONS = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+
+
+def numpy_layers(net: nn.Module | None) -> list[tuple[np.ndarray, np.ndarray, str]] | None:
+    """``[(W^T (in, out) float32, b (out,) float32, activation), ...]`` of a plain tanh/relu
+    :class:`~algos.networks.MLP` (the output layer has activation ``""``), else None."""
+    if type(net) is not MLP:
+        return None
+    mods = list(net.trunk)
+    if len(mods) % 2:
+        return None
+    layers = []
+    for lin, act in zip(mods[0::2], mods[1::2], strict=True):
+        if type(lin) is not nn.Linear or type(act) not in _NUMPY_ACTIVATIONS:
+            return None
+        layers.append((lin, _NUMPY_ACTIVATIONS[type(act)]))
+    layers.append((net.out, ""))
+    out = []
+    for lin, act in layers:
+        w = np.ascontiguousarray(lin.weight.detach().cpu().numpy().T, dtype=np.float32)
+        bias = lin.bias.detach().cpu().numpy() if lin.bias is not None else np.zeros(w.shape[1])
+        b = np.asarray(bias, dtype=np.float32)
+        out.append((w, b, act))
+    return out
+
+
+def run_numpy_layers(layers: list[tuple[np.ndarray, np.ndarray, str]], x: np.ndarray) -> np.ndarray:
+    """Evaluate :func:`numpy_layers` output on float32 (N, in) inputs."""
+    for w, b, act in layers:
+        x = x @ w
+        x += b
+        if act == "tanh":
+            np.tanh(x, out=x)
+        elif act == "relu":
+            np.maximum(x, 0.0, out=x)
+    return x

@@ -7,7 +7,12 @@ weights) and the same batch length (``--steps`` per env per round):
 * ``plain``: ``algos.collector.Collector`` in this process (the single-process baseline);
 * ``ray x1`` / ``ray x2``: :class:`cluster.actors.RolloutWorker` actors driven the way the TRPO loop drives
   them: each round one ``ray.put`` of the weights, ``set_weights`` on every worker, one ``sample`` per
-  worker, and the batches fetched back (so serialisation and transfer are inside the measurement).
+  worker, and the batches fetched back (so serialisation and transfer are inside the measurement);
+* ``2 bare processes``: the machine's ceiling for two collectors, without Ray: two plain collectors in two
+  ``multiprocessing`` processes start each round together and run it without any transfer. Two
+  processes on two cores do not run at twice one process' speed on every machine (shared caches and
+  memory bandwidth, or two vCPUs that share a physical core): this row shows what the hardware allows,
+  so the Ray rows can be read as the share of it that the Ray shell keeps.
 
 Actor start-up and one warm-up round are excluded. Each configuration is measured ``--repeats`` times,
 interleaved (plain, x1, x2, plain, ...) so a load spike from other processes on a shared machine hits all
@@ -67,6 +72,31 @@ def fmt_load(m: dict) -> str:
     return "/".join(f"{x:.2f}" for x in m["load"])
 
 
+def _bare_worker(conn, barrier, env_id: str, k: int, steps: int, seed: int) -> None:
+    """A plain collector in its own process: on each "go" it runs the rounds it is told and reports."""
+    torch.set_num_threads(1)
+    obs_dim, act_dim, low, high = env_spaces(env_id, {})
+    cfg = TRPOConfig(policy_net=NetConfig((64, 64)), value_net=NetConfig((64, 64)))
+    algo = TRPO(obs_dim, act_dim, low, high, cfg, seed=0)
+    spec = WorkerSpec(env_id=env_id, num_envs=k, base_seed=seed, algo="trpo", algo_config=cfg)
+    col = Collector([make_env_fn(env_id, {})] * k, _make_policy(spec, obs_dim, act_dim, low, high, seed=seed),
+                    seed=seed)
+    col.set_weights(algo.policy_weights())
+    col.collect(steps)  # warm-up
+    conn.send("ready")
+    while True:
+        rounds = conn.recv()
+        if rounds is None:
+            break
+        barrier.wait()
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        for _ in range(rounds):
+            col.collect(steps)
+        conn.send((time.perf_counter() - t0, time.process_time() - c0))
+    col.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="climb/AntSlope-v0")
@@ -101,6 +131,31 @@ def main() -> None:
         steps = args.rounds * args.steps * k
         return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
+    # -- two bare processes (no Ray): the hardware ceiling --------------------------------------
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    barrier = ctx.Barrier(3)
+    bare = []
+    for i in range(2):
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_bare_worker, daemon=True,
+                           args=(child, barrier, args.env, k, args.steps, 1000 * (i + 1)))
+        proc.start()
+        bare.append((proc, parent))
+    for _, conn in bare:
+        assert conn.recv() == "ready"
+
+    def bare_pair() -> tuple[float, float]:
+        for _, conn in bare:
+            conn.send(args.rounds)
+        barrier.wait()
+        t0 = time.perf_counter()
+        results = [conn.recv() for _, conn in bare]
+        elapsed = time.perf_counter() - t0
+        steps = args.rounds * args.steps * k * 2
+        return steps / elapsed, steps / sum(c for _, c in results)
+
     # -- Ray workers ----------------------------------------------------------------------------
     ray.init(num_cpus=max(2, os.cpu_count() or 1), include_dashboard=False, log_to_driver=False)
     cls = remote_worker_class(max_restarts=0, num_cpus=1)
@@ -127,17 +182,26 @@ def main() -> None:
         return steps / elapsed, steps / cpu
 
     ray_round(actors)  # warm-up both
-    results: dict[str, list[float]] = {"plain": [], "ray x1": [], "ray x2": []}
-    per_cpu: dict[str, list[float]] = {"plain": [], "ray x1": [], "ray x2": []}
+    names = ("plain", "ray x1", "ray x2", "2 bare processes")
+    results: dict[str, list[float]] = {n: [] for n in names}
+    per_cpu: dict[str, list[float]] = {n: [] for n in names}
     before = machine()
     for _ in range(args.repeats):
-        for name in ("plain", "ray x1", "ray x2"):
-            sps, spc = plain() if name == "plain" else with_workers(int(name[-1]))
+        for name in names:
+            if name == "plain":
+                sps, spc = plain()
+            elif name == "2 bare processes":
+                sps, spc = bare_pair()
+            else:
+                sps, spc = with_workers(int(name[-1]))
             results[name].append(sps)
             per_cpu[name].append(spc)
     after = machine()
     ray.shutdown()
     collector.close()
+    for proc, conn in bare:
+        conn.send(None)
+        proc.join(timeout=30)
 
     med = {name: statistics.median(v) for name, v in results.items()}
     med_cpu = {name: statistics.median(v) for name, v in per_cpu.items()}
@@ -162,15 +226,17 @@ def main() -> None:
         "| env steps per CPU s (median) | CPU efficiency vs plain |",
         "|---|---:|---:|---|---:|---:|---:|",
     ]
-    envs = {"plain": k, "ray x1": k, "ray x2": 2 * k}
-    for name in ("plain", "ray x1", "ray x2"):
+    envs = {"plain": k, "ray x1": k, "ray x2": 2 * k, "2 bare processes": 2 * k}
+    for name in names:
         runs = ", ".join(f"{v:.0f}" for v in results[name])
         lines.append(f"| {name} | {envs[name]} | {med[name]:.0f} | {runs} | {med[name] / base:.2f}x | "
                      f"{med_cpu[name]:.0f} | {med_cpu[name] / med_cpu['plain']:.2f}x |")
     lines += [
         "",
         f"Goal: 2 workers >= 1.7x the plain collector: **{'met' if goal else 'NOT met'}** "
-        f"({med['ray x2'] / base:.2f}x).",
+        f"({med['ray x2'] / base:.2f}x). Two bare processes without Ray reached "
+        f"{med['2 bare processes'] / base:.2f}x on this machine in the same run, so the two Ray workers kept "
+        f"{med['ray x2'] / med['2 bare processes']:.0%} of what the hardware gives two processes.",
         "",
         "CPU s: CPU time of this process plus the worker processes (from /proc) during the measurement: the "
         "CPU efficiency column shows the cost of the Ray shell (serialisation, transfer, task overhead) and "

@@ -2,17 +2,19 @@
 
 Measured in ONE invocation (same machine, same minutes), each side training from scratch:
 
-* TRPO: ``cluster.driver.train`` (``--workers`` rollout workers x 1 env, a Learner actor) against
-  ``sb3_contrib.TRPO`` (one env, in-process). Same on-policy batch (``--trpo-batch`` env steps per
-  update), 64-64 tanh policy and value nets, max KL 0.01, 15 CG iterations, damping 0.1, line search 10 x
-  0.8, 10 critic epochs of minibatch 128 at lr 1e-3, GAE(0.99, 0.95).
+* TRPO: ``cluster.driver.train`` (``--workers`` rollout workers x ``--trpo-envs-per-worker`` envs, a
+  Learner actor) against ``sb3_contrib.TRPO`` (one env, in-process). Same on-policy batch
+  (``--trpo-batch`` env steps per update, split over our envs), 64-64 tanh policy and value nets, max
+  KL 0.01, 15 CG iterations, damping 0.1, line search 10 x 0.8, 10 critic epochs of minibatch 128 at
+  lr 1e-3, GAE(0.99, 0.95).
 * DDPG: the asynchronous driver loop against ``stable_baselines3.DDPG``. Same update-to-data ratio (one
   gradient step per env step), 400-300 relu actor and critic, batch 256, Gaussian action noise 0.1,
   ``--ddpg-learning-starts`` warm-up steps.
 
 Reported: env steps per second over the training loop (ours: from the first iteration on, i.e. without
-Ray and actor start-up, which is reported separately; SB3: ``learn()``). Both sides get one torch thread
-for the learner (our workers each have one too). The script writes ``benchmarks/results/end_to_end.md``.
+Ray and actor start-up, which is reported separately; SB3: ``learn()``). Both sides get the same number
+of torch threads for the learner (``--trpo-threads`` / ``--ddpg-threads``; our workers have one each).
+The script writes ``benchmarks/results/end_to_end.md``.
 
     nohup .venv/bin/python benchmarks/end_to_end.py > runs/end_to_end.log 2>&1 &
 """
@@ -60,11 +62,11 @@ def fmt_load(m: dict) -> str:
 
 
 # ------------------------------------------------------------------------------------------------
-def ours(algo: str, args, logdir: Path) -> dict:
+def ours(algo: str, args, logdir: Path, threads: int) -> dict:
     common = {
         "name": f"bench_{algo}",
         "env": {"id": args.env},
-        "workers": {"num_workers": args.workers, "envs_per_worker": args.envs_per_worker,
+        "workers": {"num_workers": args.workers, "envs_per_worker": envs_per_worker(algo, args),
                     "cpus_per_worker": 1.0},
         "checkpoint": {"every": 0, "keep": 1},
         "logging": {"logdir": str(logdir)},
@@ -86,8 +88,9 @@ def ours(algo: str, args, logdir: Path) -> dict:
         }, exploration={"kind": "gaussian", "gaussian_sigma": 0.1},
             train={"total_steps": args.ddpg_steps, "steps_per_iteration": 500,
                    "chunk_steps": args.chunk_steps, "weight_sync_every": 1})
+    data["train"]["learner_threads"] = threads
     cfg = config_from_dict(data)
-    run_dir = logdir / f"ours_{algo}"
+    run_dir = logdir / f"ours_{algo}_{threads}"
     out: dict = {}
 
     def run() -> None:
@@ -157,9 +160,20 @@ class _ActorCPU:
         return driver + sum(self.last[p] - self.first[p] for p in self.last)
 
 
-def sb3(algo: str, args) -> dict:
+def median_run(runs: list[dict]) -> dict:
+    """The run with the median env steps per second (the lower middle one for an even count)."""
+    return sorted(runs, key=lambda r: r["sps"])[(len(runs) - 1) // 2]
+
+
+def envs_per_worker(algo: str, args) -> int:
+    return args.trpo_envs_per_worker if algo == "trpo" else args.ddpg_envs_per_worker
+
+
+def sb3(algo: str, args, threads: int) -> dict:
     import gymnasium as gym
     import numpy as np
+
+    torch.set_num_threads(threads)
 
     env = gym.make(args.env)
     if algo == "trpo":
@@ -195,23 +209,36 @@ def main() -> None:
     ap.add_argument("--env", default="Ant-v5")
     ap.add_argument("--algos", default="trpo,ddpg")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--envs-per-worker", type=int, default=1,
-                    help="envs stepped by each of our rollout workers (SB3 always steps one env)")
+    ap.add_argument("--trpo-envs-per-worker", type=int, default=4,
+                    help="envs stepped by each of our TRPO rollout workers (SB3 always steps one env)")
+    ap.add_argument("--ddpg-envs-per-worker", type=int, default=1)
+    ap.add_argument("--trpo-threads", default="1",
+                    help="comma list of learner torch threads (the same on both sides); a row pair each")
+    ap.add_argument("--ddpg-threads", default="1,2", help="as --trpo-threads")
     ap.add_argument("--trpo-batch", type=int, default=2048)
     ap.add_argument("--trpo-steps", type=int, default=5 * 2048)
     ap.add_argument("--ddpg-steps", type=int, default=3000)
     ap.add_argument("--ddpg-learning-starts", type=int, default=1000)
     ap.add_argument("--chunk-steps", type=int, default=64)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="alternating runs per side (SB3, ours, SB3, ours, ...); the table shows the median")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "end_to_end.md"))
     args = ap.parse_args()
-    torch.set_num_threads(1)
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     before = machine()
     rows = {}
+    all_sps: dict = {}
     with tempfile.TemporaryDirectory(prefix="climb_e2e_") as tmp:
         for algo in algos:
-            rows[algo] = {"sb3": sb3(algo, args), "ours": ours(algo, args, Path(tmp))}
-            print(algo, rows[algo], flush=True)
+            for t in (int(x) for x in getattr(args, f"{algo}_threads").split(",") if x.strip()):
+                key = (algo, t)
+                runs: dict[str, list[dict]] = {"sb3": [], "ours": []}
+                for _ in range(args.repeats):
+                    runs["sb3"].append(sb3(algo, args, t))
+                    runs["ours"].append(ours(algo, args, Path(tmp), t))
+                    print(key, runs["sb3"][-1]["sps"], runs["ours"][-1]["sps"], flush=True)
+                rows[key] = {side: median_run(v) for side, v in runs.items()}
+                all_sps[key] = {side: [r["sps"] for r in v] for side, v in runs.items()}
     after = machine()
 
     command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/end_to_end.py " + " ".join(
@@ -227,27 +254,35 @@ def main() -> None:
         + ("(the cores were shared with other jobs: numbers are noisy)." if before["load"][0] > 1.0
            else "(no other jobs were running)."),
         "",
-        f"Env `{args.env}`; ours: {args.workers} rollout workers x 1 env + 1 learner actor (local Ray); "
-        "SB3: one env in-process. One torch thread per learner on both sides.",
+        f"Env `{args.env}`; ours: {args.workers} rollout workers (TRPO: {args.trpo_envs_per_worker} envs "
+        f"each, DDPG: {args.ddpg_envs_per_worker}) + 1 learner actor (local Ray); SB3: one env in-process. "
+        "Learner torch threads: the same on both sides, given in the first column (our workers: 1 each).",
         "",
-        "| algorithm | side | env steps | loop time (s) | env steps/s | ratio vs SB3 (same run) | goal "
-        "| CPU s | env steps per CPU s | CPU-efficiency ratio |",
-        "|---|---|---:|---:|---:|---:|---|---:|---:|---:|",
+        f"Each side ran {args.repeats} times, alternating; the row shows the median run (by env steps/s) "
+        "and the last column every run.",
+        "",
+        "| algorithm (learner threads) | side | env steps | loop time (s) | env steps/s "
+        "| ratio of medians vs SB3 | goal "
+        "| CPU s | env steps per CPU s | CPU-efficiency ratio | env steps/s, every run |",
+        "|---|---|---:|---:|---:|---:|---|---:|---:|---:|---|",
     ]
-    for algo, r in rows.items():
+    for (algo, t), r in rows.items():
         ratio = r["ours"]["sps"] / r["sb3"]["sps"]
         eff = r["ours"]["steps_per_cpu_s"] / r["sb3"]["steps_per_cpu_s"]
         goal = GOALS[algo]
-        lines.append(f"| {algo} | SB3{'-contrib' if algo == 'trpo' else ''} | {r['sb3']['steps']} | "
+        label = f"{algo} ({t})"
+        lines.append(f"| {label} | SB3{'-contrib' if algo == 'trpo' else ''} | {r['sb3']['steps']} | "
                      f"{r['sb3']['loop_s']:.1f} | {r['sb3']['sps']:.0f} | 1.00x | | "
-                     f"{r['sb3']['cpu_s']:.1f} | {r['sb3']['steps_per_cpu_s']:.0f} | 1.00x |")
-        lines.append(f"| {algo} | ours | {r['ours']['steps']} | {r['ours']['loop_s']:.1f} | "
+                     f"{r['sb3']['cpu_s']:.1f} | {r['sb3']['steps_per_cpu_s']:.0f} | 1.00x | "
+                     + ", ".join(f"{v:.0f}" for v in all_sps[(algo, t)]["sb3"]) + " |")
+        lines.append(f"| {label} | ours | {r['ours']['steps']} | {r['ours']['loop_s']:.1f} | "
                      f"{r['ours']['sps']:.0f} | {ratio:.2f}x | >= {goal:g}x: "
                      f"**{'met' if ratio >= goal else 'NOT met'}** | {r['ours']['cpu_s']:.1f} | "
-                     f"{r['ours']['steps_per_cpu_s']:.0f} | {eff:.2f}x |")
+                     f"{r['ours']['steps_per_cpu_s']:.0f} | {eff:.2f}x | "
+                     + ", ".join(f"{v:.0f}" for v in all_sps[(algo, t)]["ours"]) + " |")
     lines += ["", "Our Ray start-up (cluster, actors, env construction), excluded above:"]
-    for algo, r in rows.items():
-        lines.append(f"- {algo}: {r['ours']['startup_s']:.1f} s "
+    for (algo, t), r in rows.items():
+        lines.append(f"- {algo} ({t}): {r['ours']['startup_s']:.1f} s "
                      f"(whole `train()` call {r['ours']['total_s']:.1f} s, "
                      f"{r['ours']['steps'] / r['ours']['total_s']:.0f} steps/s including it)")
     lines += [

@@ -17,6 +17,7 @@ ORDER = [
     ("feasibility", "Feasibility of each course preset (passive Ant)"),
     ("collection_speed", "Collection speed (Ray workers vs the plain collector)"),
     ("end_to_end", "End-to-end training speed (ours vs Stable-Baselines3)"),
+    ("learner_step", "DDPG learner cost per gradient step (ours vs Stable-Baselines3)"),
     ("trpo_hopper", "Learning: TRPO on Hopper-v5 (ours vs sb3-contrib)"),
     ("trpo_hopper_speed", "Learning speed: TRPO on Hopper-v5, short run with CPU times"),
     ("ddpg_hopper", "Learning: DDPG on Hopper-v5 (ours vs Stable-Baselines3)"),

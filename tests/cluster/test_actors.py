@@ -195,7 +195,7 @@ def test_killed_worker_restarts_and_pool_resyncs(ray_session):
     pool.set_weights(ray.put(random_weights(obs_dim, act_dim, 0)), 5)
     pool.set_levels([{"slope_deg": 5.0}])  # carried by the worker (Pendulum itself ignores unknown options)
     old_pid = pool.slots[0].pid
-    _, meta_ref = pool.submit(0, 20_000)  # long enough to be killed in the middle
+    _, meta_ref = pool.submit(0, 300_000)  # long enough (~15 s) to be killed in the middle
     time.sleep(1.0)
     os.kill(old_pid, signal.SIGKILL)
     assert pool.fetch_meta(0, meta_ref, expect_version=5) is None  # dropped, worker re-synchronised
@@ -211,7 +211,7 @@ def test_worker_that_runs_out_of_restarts_is_a_clear_error(ray_session):
     from cluster.driver import WorkerPool, WorkersLostError
 
     pool = WorkerPool(trpo_spec(num_envs=1), num_workers=1, max_restarts=0, cpus_per_worker=1)
-    _, meta_ref = pool.submit(0, 20_000)
+    _, meta_ref = pool.submit(0, 300_000)
     time.sleep(0.5)
     os.kill(pool.slots[0].pid, signal.SIGKILL)
     with pytest.raises(WorkersLostError, match="max_restarts"):
