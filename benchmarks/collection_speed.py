@@ -103,7 +103,7 @@ def main() -> None:
     ap.add_argument("--envs-per-worker", type=int, default=4)
     ap.add_argument("--steps", type=int, default=256, help="steps per env per round")
     ap.add_argument("--rounds", type=int, default=4, help="timed rounds per measurement")
-    ap.add_argument("--repeats", type=int, default=3, help="interleaved measurements per configuration")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved measurements per configuration")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "collection_speed.md"))
     args = ap.parse_args()
     torch.set_num_threads(1)

@@ -590,7 +590,7 @@ class Course:
 GROOVE = {"groove_spacing": 0.5, "groove_depth": 0.1, "groove_width": 0.2}
 #: Deeper, wider grooves (footholds) from 36 degrees on: with them a crouching Ant under a fixed-posture
 #: PD controller creeps less on 36-45 degrees than on the shallow grooves (a modest effect); see
-#: benchmarks/results/feasibility.md (design check) and climb/README_SECTION.md.
+#: benchmarks/results/feasibility.md (design check) and the README (Feasibility).
 STEEP_GROOVE = {"groove_spacing": 0.5, "groove_depth": 0.3, "groove_width": 0.3}
 #: Slopes at or above this angle (degrees) get STEEP_GROOVE in the presets.
 STEEP_ANGLE = 36.0
