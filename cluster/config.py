@@ -238,6 +238,13 @@ class LoggingConfig:
     many iterations; 0 disables videos."""
     video_steps: int = 500
     """Length in env steps of each evaluation video."""
+    eval_every: int = 0
+    """Every this many iterations, run ``eval_episodes`` deterministic episodes (no exploration) with the
+    current weights at the curriculum's level and write ``eval/*`` curves; 0 disables. The driver runs
+    them itself, so training waits meanwhile."""
+    eval_episodes: int = 5
+    """Episodes per evaluation; episode e starts from seed ``train.seed + 1_000_000 + e`` every time, so
+    successive evaluations compare the policies on the same start states."""
 
     def __post_init__(self) -> None:
         if not self.logdir:
@@ -246,6 +253,8 @@ class LoggingConfig:
             raise ConfigError(f"logging.run_name: {self.run_name!r} must be a non-empty name without '/'")
         _check_range("logging", "video_every", self.video_every, 0, None)
         _check_range("logging", "video_steps", self.video_steps, 1, None)
+        _check_range("logging", "eval_every", self.eval_every, 0, None)
+        _check_range("logging", "eval_episodes", self.eval_episodes, 1, 10_000)
 
 
 @dataclass(frozen=True)

@@ -386,6 +386,7 @@ class _Run:
         self.pbar = _progress_bar(cfg.train.total_steps, self.counters.total_steps, progress)
         self.saved_iteration = -1
         self.last_episode_means: dict[str, float] = {}
+        self.last_eval: dict[str, float] = {}
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self._t_start = time.perf_counter()
         self._wall0 = self.counters.wall_time
@@ -507,6 +508,18 @@ class _Run:
             if frames is not None:
                 self.tb.video(frames, self.counters.total_steps)
 
+    def maybe_eval(self) -> None:
+        every = self.cfg.logging.eval_every
+        if every and self.counters.iteration % every == 0:
+            from cluster.evaluate import evaluate_weights
+
+            _, wref = self.weights()
+            weights = self.learner_get(wref)
+            means = evaluate_weights(self.cfg, weights, self.cfg.logging.eval_episodes,
+                                     level=self.curriculum.level_for(0))
+            self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in means.items()}, self.counters.total_steps)
+            self.last_eval = dict(means, step=self.counters.total_steps)
+
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
         every = self.cfg.checkpoint.every
         if force or (every and self.counters.iteration % every == 0):
@@ -549,6 +562,7 @@ class _Run:
             "wall_time": c.wall_time,
             "mean_return": self.last_episode_means.get(tags.EPISODIC_RETURN, float("nan")),
             "episode_means": dict(self.last_episode_means),
+            "last_eval": dict(self.last_eval),
             "last_checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,
             "learner_device": self.learner_device,
             "transfer_from": str(self.transfer.path) if self.transfer is not None else None,
@@ -618,6 +632,7 @@ def _trpo_loop(run: _Run) -> None:
                           steps=sum(m["steps"] for m in metas), alive=len(metas))
         prev_step = run.counters.total_steps
         run.maybe_video()
+        run.maybe_eval()
         run.maybe_checkpoint()
     if prev_step is not None:
         finished = run.learner_get(run.learner.finish_update.remote())
@@ -707,6 +722,7 @@ def _ddpg_loop(run: _Run) -> None:
             while next_boundary <= run.counters.total_steps:
                 next_boundary += spi
             run.maybe_video()
+            run.maybe_eval()
             run.maybe_checkpoint()
             t_iter = time.perf_counter()
     drain(0)

@@ -222,6 +222,29 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     }
 
 
+#: Offset of the evaluation seeds from ``train.seed`` (workers use ``train.seed + i``, far below it).
+EVAL_SEED_OFFSET = 1_000_000
+
+
+def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = None) -> dict[str, float]:
+    """Means over ``episodes`` deterministic episodes of ``weights`` (the driver's periodic evaluation).
+
+    Keys: ``return``, ``length``, ``max_height``, ``max_distance`` and, for envs that report it,
+    ``success`` (NaN entries are left out of each mean; a key whose values are all NaN is omitted).
+    """
+    from cluster.actors import env_spaces
+
+    obs_dim, act_dim, low, high = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
+    policy = _policy_from_weights(cfg, weights, obs_dim, act_dim, low, high)
+    stats, _ = run_episodes(cfg, policy, episodes, cfg.train.seed + EVAL_SEED_OFFSET, level)
+    out = {}
+    for key in ("return", "length", "max_height", "max_distance", "success"):
+        value = _nanmean([float(s[key]) for s in stats])
+        if math.isfinite(value):
+            out[key] = value
+    return out
+
+
 def record_policy_video(cfg, weights: dict, steps: int, seed: int, level: dict | None = None,
                         width: int = 320, height: int = 240) -> np.ndarray | None:
     """Frames (T, H, W, 3) of one deterministic rollout of ``weights``, for the driver's periodic videos."""

@@ -40,9 +40,22 @@ WORKERS_RESTARTS = "workers/restarts"
 ENV_UNSTABLE_RESETS = "env/unstable_resets"
 """Cumulative number of env resets caused by non-finite physics (info["unstable"])."""
 
-# Evaluation.
+# Evaluation (``logging.eval_every``: deterministic episodes with the current weights, in the driver).
 EVAL_RETURN = "eval/episodic_return"
+"""Mean return of the evaluation episodes (policy mean / deterministic actor, no exploration)."""
+EVAL_LENGTH = "eval/episodic_length"
 EVAL_MAX_HEIGHT = "eval/max_height"
+EVAL_MAX_DISTANCE = "eval/max_distance"
+EVAL_SUCCESS_RATE = "eval/success_rate"
+"""Fraction of evaluation episodes that reached the top (written only for envs that report success)."""
+EVAL_STAT_TAGS: dict[str, str] = {
+    "return": EVAL_RETURN,
+    "length": EVAL_LENGTH,
+    "max_height": EVAL_MAX_HEIGHT,
+    "max_distance": EVAL_MAX_DISTANCE,
+    "success": EVAL_SUCCESS_RATE,
+}
+"""Evaluation episode-stat key (cluster.evaluate.run_episodes) -> tag of its mean."""
 EVAL_VIDEO_FRAME = "eval/video_frame"
 """A still frame of the latest evaluation video (the mp4 itself is written to run_dir/videos)."""
 

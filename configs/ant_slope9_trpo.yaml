@@ -38,6 +38,8 @@ checkpoint:
 logging:
   logdir: runs
   video_every: 100
+  eval_every: 10          # deterministic evaluation (eval/* curves) every 10 iterations
+  eval_episodes: 5
 
 curriculum:
   kind: fixed

@@ -50,6 +50,8 @@ checkpoint:
 logging:
   logdir: runs
   video_every: 0          # e.g. 20 for an mp4 in runs/<run>/videos every 20 iterations (needs MUJOCO_GL=egl)
+  eval_every: 10          # deterministic evaluation (eval/* curves) every 10 iterations
+  eval_episodes: 5
 
 curriculum:
   kind: fixed

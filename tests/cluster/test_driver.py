@@ -163,7 +163,7 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
         "workers": {"num_workers": 1, "envs_per_worker": 2, "cpus_per_worker": 1.0},
         "train": {"total_steps": 320, "steps_per_iteration": 160},
         "checkpoint": {"every": 0},
-        "logging": {"video_every": 2, "video_steps": 8},
+        "logging": {"video_every": 2, "video_steps": 8, "eval_every": 1, "eval_episodes": 2},
         "curriculum": {"kind": "fixed", "options": {"slope_deg": 12.0}},
     }
     cfg = write_config(tmp_path, "climb", data)
@@ -173,6 +173,12 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
     assert scalars[tags.CURRICULUM_LEVEL][-1][1] == 12.0
     for tag in tags.SCALAR_TAGS:
         assert tag in scalars, f"missing TensorBoard tag {tag}"
+    # eval_every: 1 -> deterministic evaluation curves at both iterations
+    for tag in tags.EVAL_STAT_TAGS.values():
+        assert [s for s, _ in scalars[tag]] == [160, 320], tag
+        assert all(np.isfinite(v) for _, v in scalars[tag])
+    assert all(1 <= v <= 40 for _, v in scalars[tags.EVAL_LENGTH])  # max_episode_steps: 40
+    assert all(0.0 <= v <= 1.0 for _, v in scalars[tags.EVAL_SUCCESS_RATE])
     assert [p.name for p in list_checkpoints(run_dir)] == ["ckpt_000002.pt"]  # every: 0 -> only at the end
     videos = sorted((run_dir / "videos").glob("*.mp4"))  # video_every: 2 -> one training video
     assert len(videos) == 1 and _read_mp4(videos[0]).shape[0] == 8
