@@ -27,6 +27,7 @@ import json
 import os
 import platform
 import shlex
+import statistics
 import sys
 import tempfile
 import threading
@@ -220,8 +221,9 @@ def main() -> None:
     ap.add_argument("--ddpg-steps", type=int, default=3000)
     ap.add_argument("--ddpg-learning-starts", type=int, default=1000)
     ap.add_argument("--chunk-steps", type=int, default=64)
-    ap.add_argument("--repeats", type=int, default=3,
+    ap.add_argument("--trpo-repeats", type=int, default=5,
                     help="alternating runs per side (SB3, ours, SB3, ours, ...); the table shows the median")
+    ap.add_argument("--ddpg-repeats", type=int, default=3, help="as --trpo-repeats")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "end_to_end.md"))
     args = ap.parse_args()
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
@@ -233,7 +235,7 @@ def main() -> None:
             for t in (int(x) for x in getattr(args, f"{algo}_threads").split(",") if x.strip()):
                 key = (algo, t)
                 runs: dict[str, list[dict]] = {"sb3": [], "ours": []}
-                for _ in range(args.repeats):
+                for _ in range(getattr(args, f"{algo}_repeats")):
                     runs["sb3"].append(sb3(algo, args, t))
                     runs["ours"].append(ours(algo, args, Path(tmp), t))
                     print(key, runs["sb3"][-1]["sps"], runs["ours"][-1]["sps"], flush=True)
@@ -258,26 +260,31 @@ def main() -> None:
         f"each, DDPG: {args.ddpg_envs_per_worker}) + 1 learner actor (local Ray); SB3: one env in-process. "
         "Learner torch threads: the same on both sides, given in the first column (our workers: 1 each).",
         "",
-        f"Each side ran {args.repeats} times, alternating; the row shows the median run (by env steps/s) "
-        "and the last column every run.",
+        f"Each side ran {args.trpo_repeats} (TRPO) / {args.ddpg_repeats} (DDPG) times, alternating SB3 and "
+        "ours; a row shows the median run (by env steps/s) and the last column every run. The ratio column "
+        "divides the two medians; the pair column gives the median of the per-pair ratios (each of our runs "
+        "against the SB3 run just before it), which is less sensitive to the host's speed drifting.",
         "",
         "| algorithm (learner threads) | side | env steps | loop time (s) | env steps/s "
-        "| ratio of medians vs SB3 | goal "
+        "| ratio of medians vs SB3 | median per-pair ratio | goal "
         "| CPU s | env steps per CPU s | CPU-efficiency ratio | env steps/s, every run |",
-        "|---|---|---:|---:|---:|---:|---|---:|---:|---:|---|",
+        "|---|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---|",
     ]
     for (algo, t), r in rows.items():
         ratio = r["ours"]["sps"] / r["sb3"]["sps"]
         eff = r["ours"]["steps_per_cpu_s"] / r["sb3"]["steps_per_cpu_s"]
         goal = GOALS[algo]
         label = f"{algo} ({t})"
+        runs = all_sps[(algo, t)]
+        pair = statistics.median(o / b for o, b in zip(runs["ours"], runs["sb3"], strict=True))
+        met = ratio >= goal and pair >= goal
         lines.append(f"| {label} | SB3{'-contrib' if algo == 'trpo' else ''} | {r['sb3']['steps']} | "
-                     f"{r['sb3']['loop_s']:.1f} | {r['sb3']['sps']:.0f} | 1.00x | | "
+                     f"{r['sb3']['loop_s']:.1f} | {r['sb3']['sps']:.0f} | 1.00x | | | "
                      f"{r['sb3']['cpu_s']:.1f} | {r['sb3']['steps_per_cpu_s']:.0f} | 1.00x | "
                      + ", ".join(f"{v:.0f}" for v in all_sps[(algo, t)]["sb3"]) + " |")
         lines.append(f"| {label} | ours | {r['ours']['steps']} | {r['ours']['loop_s']:.1f} | "
-                     f"{r['ours']['sps']:.0f} | {ratio:.2f}x | >= {goal:g}x: "
-                     f"**{'met' if ratio >= goal else 'NOT met'}** | {r['ours']['cpu_s']:.1f} | "
+                     f"{r['ours']['sps']:.0f} | {ratio:.2f}x | {pair:.2f}x | >= {goal:g}x (both ratios): "
+                     f"**{'met' if met else 'NOT met'}** | {r['ours']['cpu_s']:.1f} | "
                      f"{r['ours']['steps_per_cpu_s']:.0f} | {eff:.2f}x | "
                      + ", ".join(f"{v:.0f}" for v in all_sps[(algo, t)]["ours"]) + " |")
     lines += ["", "Our Ray start-up (cluster, actors, env construction), excluded above:"]
