@@ -257,6 +257,31 @@ def test_learner_versions_metrics_and_state_round_trip():
         np.testing.assert_array_equal(a[1][key], b[1][key])
 
 
+def test_learner_deferred_value_fit_reaches_the_driver_even_through_a_checkpoint():
+    """update(defer_value_fit=True) leaves value_loss to finish_update(); a state_dict() in between finishes
+    the fit (the checkpoint holds the fitted value net) and keeps its metrics for the next finish_update()."""
+    from cluster.actors import Learner
+
+    obs_dim, act_dim, low, high = env_spaces("Pendulum-v1", {})
+    spec = LearnerSpec(algo="trpo", algo_config=TRPO_SMALL, obs_dim=obs_dim, act_dim=act_dim,
+                       action_low=tuple(low), action_high=tuple(high), seed=4)
+    learner = Learner(spec)
+    worker = RolloutWorker(trpo_spec(num_envs=2), 0)
+    version, weights = learner.get_weights()
+    worker.set_weights(weights, version)
+    batch = worker.sample(32)[0]
+    worker.close()
+    assert learner.finish_update() == {}  # nothing pending yet
+    metrics = learner.update(batch, defer_value_fit=True)
+    assert "value_loss" not in metrics and np.isfinite(metrics["kl"])
+    vf_before = {k: v.clone() for k, v in learner.algo.vf.state_dict().items()}
+    state = learner.state_dict()  # finishes the pending fit
+    assert any(not torch.equal(vf_before[k], v) for k, v in state["algo"]["vf"].items())
+    done = learner.finish_update()
+    assert np.isfinite(done["value_loss"]) and done["learner/update_time"] > 0
+    assert learner.finish_update() == {}
+
+
 def test_ddpg_learner_checkpoint_replay_is_optional():
     from cluster.actors import Learner
 
