@@ -218,9 +218,9 @@ class DDPGConfig:
     actor_net: NetConfig = field(
         default_factory=lambda: NetConfig(hidden_sizes=(400, 300), activation="relu", orthogonal_init=False)
     )
-    """Shape of the deterministic actor mu(s) (tanh-bounded to the action box). Trap: a YAML mapping that
-    names only some fields (e.g. ``{hidden_sizes: [64, 64]}``) gets NetConfig's own defaults for the rest
-    (tanh, orthogonal init), not the relu/default-init shown here; spell out ``activation`` too."""
+    """Shape of the deterministic actor mu(s) (tanh-bounded to the action box). A config mapping that names
+    only some fields (e.g. ``{hidden_sizes: [64, 64]}``) keeps the relu / default init shown here for the
+    rest (cluster.config overlays a field's own default)."""
 
     critic_net: NetConfig = field(
         default_factory=lambda: NetConfig(hidden_sizes=(400, 300), activation="relu", orthogonal_init=False)

@@ -500,14 +500,21 @@ def _prefix_message(where: str, message: str, field_names: Iterable[str]) -> str
     return f"{where}: {message}" if where else message
 
 
-def build_dataclass(cls: type, data: Any, where: str = "", exclude: Iterable[str] = ()) -> Any:
+def build_dataclass(cls: type, data: Any, where: str = "", exclude: Iterable[str] = (),
+                    base: Any = None) -> Any:
     """Build dataclass ``cls`` from a mapping, checking keys and types field by field.
+
+    A nested dataclass field given as a mapping overlays that field's *own default*: a DDPG config with
+    ``actor_net: {hidden_sizes: [64, 64]}`` keeps the actor's relu activation and default init, not
+    ``NetConfig``'s class defaults.
 
     Args:
         cls: a dataclass type whose field annotations are simple (see module docstring).
         data: a mapping (``None`` means all defaults).
         where: dotted prefix for error messages (``"algo"``).
         exclude: keys of ``data`` that belong to the caller, not to ``cls`` (e.g. ``name`` in ``algo``).
+        base: an instance of ``cls`` whose values stand in for the keys ``data`` leaves out (None: the
+            class defaults).
 
     Raises:
         ConfigError: unknown key (with the closest allowed key suggested), wrong type, missing
@@ -530,8 +537,16 @@ def build_dataclass(cls: type, data: Any, where: str = "", exclude: Iterable[str
             close = difflib.get_close_matches(str(key), allowed, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(f"{dotted}: unknown key{hint}; allowed keys: {', '.join(allowed)}")
-        kwargs[key] = _coerce(value, hints[key], dotted)
+        sub_default = _field_default(init_fields[key]) if base is None else getattr(base, key)
+        tp = hints[key]
+        if isinstance(value, Mapping) and isinstance(tp, type) and dataclasses.is_dataclass(tp) \
+                and isinstance(sub_default, tp):
+            kwargs[key] = build_dataclass(tp, value, dotted, base=sub_default)
+        else:
+            kwargs[key] = _coerce(value, hints[key], dotted)
     for name, f in init_fields.items():
+        if name not in kwargs and base is not None:
+            kwargs[name] = getattr(base, name)
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if name not in kwargs and required:
             dotted = f"{where}.{name}" if where else name
@@ -542,6 +557,15 @@ def build_dataclass(cls: type, data: Any, where: str = "", exclude: Iterable[str
         raise
     except (ValueError, TypeError) as err:
         raise ConfigError(_prefix_message(where, str(err), init_fields)) from None
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    """A field's default value (calling its default_factory), or None when it has none."""
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
 
 
 # --------------------------------------------------------------------------------------------------

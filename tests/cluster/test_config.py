@@ -157,6 +157,18 @@ def test_specific_values_of_the_shipped_configs():
     assert ddpg.algo.config.actor_net == NetConfig((400, 300), "relu", False)
 
 
+def test_partial_network_mapping_overlays_the_fields_own_default():
+    """``actor_net: {hidden_sizes: [...]}`` keeps DDPG's relu / default init (not NetConfig's tanh)."""
+    cfg = config_from_dict({"algo": {"name": "ddpg", "actor_net": {"hidden_sizes": [64, 64]},
+                                     "critic_net": {"activation": "tanh"}}})
+    assert cfg.algo.config.actor_net == NetConfig((64, 64), "relu", False)
+    assert cfg.algo.config.critic_net == NetConfig((400, 300), "tanh", False)
+    trpo = config_from_dict({"algo": {"name": "trpo", "policy_net": {"hidden_sizes": [32]}}})
+    assert trpo.algo.config.policy_net == NetConfig((32,), "tanh", True)
+    with pytest.raises(ConfigError, match="algo.actor_net.widths: unknown key"):
+        config_from_dict({"algo": {"name": "ddpg", "actor_net": {"widths": [64]}}})
+
+
 def test_empty_config_uses_documented_defaults(tmp_path):
     path = tmp_path / "empty.yaml"
     path.write_text("")
