@@ -240,8 +240,8 @@ class LoggingConfig:
     """Length in env steps of each evaluation video."""
     eval_every: int = 0
     """Every this many iterations, run ``eval_episodes`` deterministic episodes (no exploration) with the
-    current weights at the curriculum's level and write ``eval/*`` curves; 0 disables. The driver runs
-    them itself, so training waits meanwhile."""
+    current weights at the curriculum's level and write ``eval/*`` curves at that iteration's env step;
+    0 disables. The evaluation runs in a background thread of the driver, so training goes on."""
     eval_episodes: int = 5
     """Episodes per evaluation; episode e starts from seed ``train.seed + 1_000_000 + e`` every time, so
     successive evaluations compare the policies on the same start states."""

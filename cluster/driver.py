@@ -387,6 +387,8 @@ class _Run:
         self.saved_iteration = -1
         self.last_episode_means: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
+        self._eval_pool = None
+        self._evals: collections.deque = collections.deque()  # (env step, future) of running evaluations
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self._t_start = time.perf_counter()
         self._wall0 = self.counters.wall_time
@@ -509,16 +511,40 @@ class _Run:
                 self.tb.video(frames, self.counters.total_steps)
 
     def maybe_eval(self) -> None:
+        """Every ``logging.eval_every`` iterations start a deterministic evaluation of the current weights.
+
+        It runs in a background thread of the driver (the driver itself mostly waits on Ray), so training
+        goes on; its ``eval/*`` scalars are written at the env step where it started, once it has finished.
+        """
+        self.poll_evals()
         every = self.cfg.logging.eval_every
         if every and self.counters.iteration % every == 0:
+            from concurrent.futures import ThreadPoolExecutor
+
             from cluster.evaluate import evaluate_weights
 
+            if self._eval_pool is None:
+                self._eval_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
             _, wref = self.weights()
             weights = self.learner_get(wref)
-            means = evaluate_weights(self.cfg, weights, self.cfg.logging.eval_episodes,
-                                     level=self.curriculum.level_for(0))
-            self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in means.items()}, self.counters.total_steps)
-            self.last_eval = dict(means, step=self.counters.total_steps)
+            future = self._eval_pool.submit(evaluate_weights, self.cfg, weights,
+                                            self.cfg.logging.eval_episodes, self.curriculum.level_for(0))
+            self._evals.append((self.counters.total_steps, future))
+
+    def poll_evals(self, wait: bool = False) -> None:
+        """Write the evaluations that have finished, oldest first (``wait``: wait for all of them)."""
+        while self._evals:
+            step, future = self._evals[0]
+            if not wait and not future.done():
+                return
+            self._evals.popleft()
+            try:
+                means = future.result()
+            except Exception as err:  # noqa: BLE001 - an evaluation must not end the run
+                log.warning("evaluation at env step %d failed: %s", step, err)
+                continue
+            self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in means.items()}, step)
+            self.last_eval = dict(means, step=step)
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
         every = self.cfg.checkpoint.every
@@ -571,6 +597,8 @@ class _Run:
         }
 
     def close(self) -> None:
+        if self._eval_pool is not None:  # interrupted: drop evaluations that have not started
+            self._eval_pool.shutdown(wait=False, cancel_futures=True)
         if self.pbar is not None:
             self.pbar.close()
         with contextlib.suppress(Exception):
@@ -789,6 +817,8 @@ def train(cfg, run_dir: Path, resume: Path | None = None, address: str | None = 
             raise
         if run.saved_iteration != run.counters.iteration:
             run.checkpoint()
+        if not interrupted:
+            run.poll_evals(wait=True)  # the last evaluations still belong to this run's curves
         summary = run.summary(interrupted)
         if interrupted:
             print(f"Interrupted at env step {summary['total_steps']}; "
