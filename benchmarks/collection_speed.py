@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import platform
 import shlex
 import statistics
 import sys
@@ -41,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
+from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
 
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
@@ -55,34 +54,32 @@ from cluster.actors import (  # noqa: E402
 )
 
 
-def machine() -> dict:
-    model = cpu_model()
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    return {"nproc": os.cpu_count(), "cpu": model, "python": platform.python_version(),
-            "torch": torch.__version__, "load": load}
-
-
 def proc_cpu_seconds(pid: int) -> float:
     """utime + stime of a (worker) process, from /proc."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def fmt_load(m: dict) -> str:
-    return "/".join(f"{x:.2f}" for x in m["load"])
+CFG = TRPOConfig(policy_net=NetConfig((64, 64)), value_net=NetConfig((64, 64)))
+
+
+def plain_collector(env_id: str, k: int, seed: int, steps: int) -> tuple[Collector, dict]:
+    """The benchmark's plain collector (k envs, the 64-64 policy with seed-0 random weights), warmed up;
+    returns it with the weights dict a worker would be sent."""
+    obs_dim, act_dim, low, high = env_spaces(env_id, {})
+    weights = TRPO(obs_dim, act_dim, low, high, CFG, seed=0).policy_weights()
+    spec = WorkerSpec(env_id=env_id, num_envs=k, base_seed=seed, algo="trpo", algo_config=CFG)
+    col = Collector([make_env_fn(env_id, {})] * k, _make_policy(spec, obs_dim, act_dim, low, high, seed=seed),
+                    seed=seed)
+    col.set_weights(weights)
+    col.collect(steps)  # warm-up
+    return col, weights
 
 
 def _bare_worker(conn, barrier, env_id: str, k: int, steps: int, seed: int) -> None:
     """A plain collector in its own process: on each "go" it runs the rounds it is told and reports."""
     torch.set_num_threads(1)
-    obs_dim, act_dim, low, high = env_spaces(env_id, {})
-    cfg = TRPOConfig(policy_net=NetConfig((64, 64)), value_net=NetConfig((64, 64)))
-    algo = TRPO(obs_dim, act_dim, low, high, cfg, seed=0)
-    spec = WorkerSpec(env_id=env_id, num_envs=k, base_seed=seed, algo="trpo", algo_config=cfg)
-    col = Collector([make_env_fn(env_id, {})] * k, _make_policy(spec, obs_dim, act_dim, low, high, seed=seed),
-                    seed=seed)
-    col.set_weights(algo.policy_weights())
-    col.collect(steps)  # warm-up
+    col, _ = plain_collector(env_id, k, seed, steps)
     conn.send("ready")
     while True:
         rounds = conn.recv()
@@ -110,18 +107,11 @@ def main() -> None:
 
     import ray
 
-    cfg = TRPOConfig(policy_net=NetConfig((64, 64)), value_net=NetConfig((64, 64)))
-    obs_dim, act_dim, low, high = env_spaces(args.env, {})
-    algo = TRPO(obs_dim, act_dim, low, high, cfg, seed=0)
-    weights = algo.policy_weights()
     k = args.envs_per_worker
-    spec = WorkerSpec(env_id=args.env, num_envs=k, base_seed=0, algo="trpo", algo_config=cfg)
+    spec = WorkerSpec(env_id=args.env, num_envs=k, base_seed=0, algo="trpo", algo_config=CFG)
 
     # -- plain single-process collector ---------------------------------------------------------
-    policy = _make_policy(spec, obs_dim, act_dim, low, high, seed=0)
-    collector = Collector([make_env_fn(args.env, {})] * k, policy, seed=0)
-    collector.set_weights(weights)
-    collector.collect(args.steps)  # warm-up
+    collector, weights = plain_collector(args.env, k, 0, args.steps)
 
     def plain() -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -248,9 +238,7 @@ def main() -> None:
         + " on a machine with fewer free cores than workers, two workers cannot run in parallel and the"
         " ratio is bounded by the free cores, not by the code.",
     ]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_report(args.out, lines)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ import argparse
 import datetime as dt
 import json
 import os
-import platform
 import shlex
 import statistics
 import sys
@@ -42,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
+from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
 
 from cluster.config import config_from_dict  # noqa: E402
 from cluster.driver import train  # noqa: E402
@@ -50,16 +49,6 @@ from cluster.driver import train  # noqa: E402
 #: Issue 4, section 8: what this machine did with the SB3 side when the goals were set.
 REFERENCE = {"trpo": 1270.0, "ddpg": 95.0}
 GOALS = {"trpo": 3.0, "ddpg": 2.0}
-
-
-def machine() -> dict:
-    model = cpu_model()
-    return {"nproc": os.cpu_count(), "cpu": model, "python": platform.python_version(),
-            "torch": torch.__version__, "load": os.getloadavg()}
-
-
-def fmt_load(m: dict) -> str:
-    return "/".join(f"{x:.2f}" for x in m["load"])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -308,9 +297,7 @@ def main() -> None:
         f"(UTD 1) after {args.ddpg_learning_starts} warm-up steps, chunks of {args.chunk_steps} steps per "
         "worker in our asynchronous loop.",
     ]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_report(args.out, lines)
 
 
 if __name__ == "__main__":

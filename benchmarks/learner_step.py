@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import platform
 import shlex
 import statistics
 import sys
@@ -34,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
+from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
 
 from algos.config import DDPGConfig, NetConfig  # noqa: E402
 from algos.ddpg import DDPG  # noqa: E402
@@ -108,7 +107,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="alternating measurements per side")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "learner_step.md"))
     args = ap.parse_args()
-    load_before = os.getloadavg()
+    before = machine()
     sides = {"ours": ours(), "SB3": sb3()}
     rows = []
     for t in (int(x) for x in args.threads.split(",") if x.strip()):
@@ -122,7 +121,7 @@ def main() -> None:
         fwd, gflops = floor(t)
         rows.append((t, {k: statistics.median(v) for k, v in ms.items()}, ms, fwd, gflops))
         print(t, rows[-1][1], flush=True)
-    load_after = os.getloadavg()
+    after = machine()
 
     command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/learner_step.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:])
@@ -132,9 +131,8 @@ def main() -> None:
         f"Command: `{command.strip()}`",
         "",
         f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={os.cpu_count()}, "
-        f"CPU: {cpu_model()}; Python {platform.python_version()}, torch {torch.__version__}.",
-        "Load average (1/5/15 min) before: " + "/".join(f"{x:.2f}" for x in load_before) + ", after: "
-        + "/".join(f"{x:.2f}" for x in load_after) + ".",
+        f"CPU: {before['cpu']}; Python {before['python']}, torch {before['torch']}.",
+        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)}.",
         "",
         f"400-300 relu actor and critic, batch 256, obs 105 / action 8 (Ant-v5), {args.steps} gradient steps "
         f"per measurement, median of {args.repeats} alternating measurements per side.",
@@ -155,9 +153,7 @@ def main() -> None:
         "kernel and one multi-tensor polyak update. DDPG at one gradient step per env step runs at about "
         "1000 / (ms per step) env steps per second end to end, whatever the collection speed.",
     ]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_report(args.out, lines)
 
 
 if __name__ == "__main__":

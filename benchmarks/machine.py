@@ -16,3 +16,27 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def machine() -> dict:
+    """``nproc``, ``cpu``, ``python``, ``torch`` version and the 1/5/15-minute ``load`` average, now."""
+    import os
+
+    import torch
+
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
+            "torch": torch.__version__, "load": load}
+
+
+def fmt_load(m: dict) -> str:
+    """``machine()["load"]`` as ``0.93/1.00/1.00``."""
+    return "/".join(f"{x:.2f}" for x in m["load"])
+
+
+def write_report(out: str | Path, lines: list[str]) -> None:
+    """Write a report's markdown lines to ``out`` (creating its folder) and print them."""
+    text = "\n".join(lines) + "\n"
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(text)
+    print(text, end="")

@@ -451,6 +451,18 @@ class _Run:
         """``(version_ref, weights_ref)`` of the learner's current policy weights (one stored object)."""
         return self.learner.get_weights.options(num_returns=2).remote()
 
+    def current_weights(self) -> dict:
+        """The learner's current policy weights, fetched here (for evaluation and videos in the driver)."""
+        return self.learner_get(self.weights()[1])
+
+    def log_value_fit(self, ref, step: int | None) -> float:
+        """Log a deferred value fit's metrics (``learner.finish_update``) at ``step``; returns its seconds."""
+        finished = self.learner_get(ref)
+        seconds = finished.pop("learner/update_time", 0.0)
+        if finished and step is not None:
+            self.tb.metrics(finished, step)
+        return seconds
+
     # -- per-iteration bookkeeping ----------------------------------------------------------------
     def account(self, metas: list[dict]) -> list[dict]:
         episodes = [ep for m in metas for ep in m["episodes"]]
@@ -503,8 +515,7 @@ class _Run:
         if every and self.counters.iteration % every == 0:
             from cluster.evaluate import record_policy_video
 
-            _, wref = self.weights()
-            weights = self.learner_get(wref)
+            weights = self.current_weights()
             frames = record_policy_video(self.cfg, weights, steps=self.cfg.logging.video_steps,
                                          seed=self.cfg.train.seed, level=self.curriculum.level_for(0))
             if frames is not None:
@@ -525,8 +536,7 @@ class _Run:
 
             if self._eval_pool is None:
                 self._eval_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
-            _, wref = self.weights()
-            weights = self.learner_get(wref)
+            weights = self.current_weights()
             future = self._eval_pool.submit(evaluate_weights, self.cfg, weights,
                                             self.cfg.logging.eval_episodes, self.curriculum.level_for(0))
             self._evals.append((self.counters.total_steps, future))
@@ -643,10 +653,7 @@ def _trpo_loop(run: _Run) -> None:
             run.show_progress(sum(m["steps"] for _, m in accepted.values()))
         order = sorted(accepted)
         # The previous update's value fit ran during this collection: log it at that update's step.
-        finished = run.learner_get(finish_ref)
-        value_fit_time = finished.pop("learner/update_time", 0.0)
-        if finished and prev_step is not None:
-            run.tb.metrics(finished, prev_step)
+        value_fit_time = run.log_value_fit(finish_ref, prev_step)
         metrics = run.learner_get(run.learner.update.remote(*[accepted[i][0] for i in order],
                                                             defer_value_fit=True))
         # learner time spent in this iteration: this policy step plus the overlapped value fit
@@ -663,10 +670,7 @@ def _trpo_loop(run: _Run) -> None:
         run.maybe_eval()
         run.maybe_checkpoint()
     if prev_step is not None:
-        finished = run.learner_get(run.learner.finish_update.remote())
-        finished.pop("learner/update_time", None)
-        if finished:
-            run.tb.metrics(finished, prev_step)
+        run.log_value_fit(run.learner.finish_update.remote(), prev_step)
 
 
 def _ddpg_loop(run: _Run) -> None:
