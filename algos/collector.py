@@ -19,8 +19,16 @@ unless their type is listed in ``unstable_exceptions`` (a bug should not be hidd
 one is handled like a non-finite step.
 
 Seeding: env i is reset with ``seed = seed + i`` at its first reset only (later resets continue
-the env's own generator); the policy's noise generator is reseeded with ``seed`` when it has a
-``seed(int)`` method. Give each worker a distinct base seed (e.g. ``base + worker_index * K``).
+the env's own generator); the policy's noise generator, when it has a ``seed`` method, is reseeded
+with ``SeedSequence(seed, spawn_key=(POLICY_STREAM,))``: a stream of its own, not the one env 0 gets
+from ``seed`` (Gymnasium seeds an env exactly like ``np.random.default_rng(seed)``). Give each worker
+a distinct base seed (e.g. ``base + worker_index * K``).
+
+Resuming: :meth:`Collector.rng_state` returns the generators' states (every env's ``np_random``
+and the policy's noise generator) as plain containers, and :meth:`Collector.load_rng_state` puts
+them back into a new collector, so a resumed run draws the numbers the interrupted one would have
+drawn next instead of replaying its seeds. Episodes that were running are not restored: every env
+starts a new one at its next step (from the restored generator).
 """
 
 from __future__ import annotations
@@ -32,6 +40,22 @@ import gymnasium as gym
 import numpy as np
 
 from algos.storage import TransitionBatch
+
+#: ``spawn_key`` of the policy's noise stream (see the module docstring on seeding).
+POLICY_STREAM = 1
+
+
+def _generator(state: dict[str, Any]) -> np.random.Generator:
+    """A ``numpy.random.Generator`` continuing a saved ``bit_generator.state``."""
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    bit_generator = getattr(np.random, name, None) if isinstance(name, str) else None
+    if bit_generator is None or not isinstance(bit_generator, type) or not issubclass(
+        bit_generator, np.random.BitGenerator
+    ):
+        raise ValueError(f"not a numpy bit-generator state: {state!r:.80}")
+    bg = bit_generator()
+    bg.state = state
+    return np.random.Generator(bg)
 
 
 def _is_number(v: Any) -> bool:
@@ -91,7 +115,7 @@ class Collector:
         self.exploration = exploration
         self.seed = int(seed)
         if hasattr(policy, "seed") and callable(policy.seed):
-            policy.seed(self.seed)
+            policy.seed(np.random.SeedSequence(self.seed, spawn_key=(POLICY_STREAM,)))
         self.unstable_exceptions = tuple(unstable_exceptions)
 
         self.total_steps = 0
@@ -126,6 +150,35 @@ class Collector:
             self._reset_options = [dict(o or {}) for o in options]
         else:
             raise ValueError(f"options={options!r} must be a dict, a list of dicts or None")
+
+    def rng_state(self) -> dict[str, Any]:
+        """``{"envs": [state or None per env], "policy": state or None}``: bit-generator states.
+
+        An env that has not had its first reset yet gives None (it will be seeded as usual).
+        """
+        envs = [None if self._first_reset[i] else env.unwrapped.np_random.bit_generator.state
+                for i, env in enumerate(self.envs)]
+        rng = getattr(self.policy, "rng", None)
+        return {"envs": envs, "policy": rng.bit_generator.state if rng is not None else None}
+
+    def load_rng_state(self, state: dict[str, Any]) -> None:
+        """Continue the generators saved by :meth:`rng_state` (of a collector with as many envs).
+
+        Every env with a saved state gets it as its ``np_random`` and starts a new episode at the next
+        step without being reseeded; the others keep their usual first-reset seed.
+        """
+        envs = state.get("envs")
+        if not isinstance(envs, list | tuple) or len(envs) != self.num_envs:
+            got = len(envs) if isinstance(envs, list | tuple) else envs
+            raise ValueError(f"rng state has env states for {got} envs, this collector has {self.num_envs}")
+        for i, st in enumerate(envs):
+            if st is None:
+                continue
+            self.envs[i].unwrapped.np_random = _generator(st)
+            self._first_reset[i] = False
+            self._needs_reset[i] = True
+        if state.get("policy") is not None and getattr(self.policy, "rng", None) is not None:
+            self.policy.rng = _generator(state["policy"])
 
     def close(self) -> None:
         for env in self.envs:

@@ -76,8 +76,8 @@ class _PolicyBase:
         """Rebuild the NumPy copy of the network after the weights changed (see module docstring)."""
         self._layers = numpy_layers(getattr(self.actor, "net", None))
 
-    def seed(self, seed: int) -> None:
-        """Reseed the noise generator (worker i: base seed + i)."""
+    def seed(self, seed: int | np.random.SeedSequence) -> None:
+        """Reseed the noise generator (an int or a ``SeedSequence``; see ``algos.collector``)."""
         self.rng = np.random.default_rng(seed)
 
     def load_weights(self, weights: dict[str, np.ndarray]) -> None:

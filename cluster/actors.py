@@ -209,7 +209,8 @@ class RolloutWorker:
         obs_dim, act_dim, low, high = env_spaces(spec.env_id, spec.env_kwargs)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         seed = spec.base_seed + worker_index * spec.num_envs
-        self.policy = _make_policy(spec, obs_dim, act_dim, low, high, seed=seed + 2_000_003)
+        # the collector seeds the policy's noise generator (a stream of its own; algos/collector.py)
+        self.policy = _make_policy(spec, obs_dim, act_dim, low, high)
         self.exploration = None
         if spec.exploration_config is not None:
             from algos.exploration import make_exploration
@@ -285,15 +286,23 @@ class RolloutWorker:
 
     # -- checkpoint ----------------------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Per-worker state worth checkpointing: the exploration chains (PolyRL/OU state and RNG)."""
-        state: dict[str, Any] = {"worker_index": self.worker_index}
+        """Per-worker state worth checkpointing: the exploration chains (PolyRL/OU state and RNG) and the
+        generators of the envs and of the policy's noise (``algos.collector.Collector.rng_state``)."""
+        state: dict[str, Any] = {"worker_index": self.worker_index, "rng": self.collector.rng_state()}
         if self.exploration is not None:
             state["exploration"] = self.exploration.state_dict()
         return state
 
     def load_state(self, state: dict) -> None:
+        """Restore :meth:`get_state` (of the worker with the same index and env count).
+
+        The envs start new episodes from the restored generators (running episodes are not saved).
+        A state without ``"rng"`` (an older checkpoint) leaves the generators as this worker seeded them.
+        """
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
+        if state.get("rng") is not None:
+            self.collector.load_rng_state(state["rng"])
 
     def close(self) -> None:
         close = getattr(self.collector, "close", None)
@@ -451,7 +460,7 @@ def remote_learner_class(num_cpus: float = 1.0, num_gpus: float = 0.0):
 
 # ----------------------------------------------------------------------------------------------------------
 def _make_policy(
-    spec: WorkerSpec, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, seed: int
+    spec: WorkerSpec, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray
 ):
     """The worker's policy copy: Gaussian (TRPO) or deterministic (DDPG), built from the algo config.
 
@@ -477,8 +486,8 @@ def _make_policy(
         # Same structure as the transferred learner's actor; the values come with the first weights.
         actor.net = residualize(actor.net)
     if spec.algo == "trpo":
-        return GaussianActorPolicy(actor, obs_norm, low, high, seed=seed)
-    return DeterministicActorPolicy(actor, obs_norm, seed=seed)
+        return GaussianActorPolicy(actor, obs_norm, low, high)
+    return DeterministicActorPolicy(actor, obs_norm)
 
 
 def _writable(batch):

@@ -71,8 +71,10 @@ log = logging.getLogger(__name__)
 
 #: How long the driver waits for a restarted worker to come back (its constructor builds K envs).
 WORKER_RECOVERY_TIMEOUT_S = 300.0
-#: Seed stride between the original run and each resume, so resumed workers do not replay the
-#: env seeds of the first start (documented in the README: resumes are not bitwise reproducible).
+#: Seed stride between the original run and each resume. A resumed worker continues the env and
+#: policy-noise generators saved in the checkpoint (``RolloutWorker.get_state``); the stride only
+#: matters where no state comes back (a checkpoint from a run with another worker or env count), so
+#: that those workers do not replay the first start's seeds either.
 RESUME_SEED_STRIDE = 1_000_003
 
 
@@ -269,8 +271,8 @@ class WorkerPool:
 
     def load_states(self, states: list[dict | None]) -> None:
         if len(states) != len(self.slots):
-            log.warning("checkpoint has %d worker states, run has %d workers: exploration state not restored",
-                        len(states), len(self.slots))
+            log.warning("checkpoint has %d worker states, run has %d workers: exploration and env RNG states "
+                        "not restored (the workers start from shifted seeds)", len(states), len(self.slots))
             return
         self._ray.get([s.actor.load_state.remote(st) for s, st in zip(self.slots, states, strict=True) if st])
 

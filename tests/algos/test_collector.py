@@ -113,6 +113,43 @@ def test_same_seed_same_batch_different_seed_different_batch():
     assert not np.array_equal(a.obs[:, 0], a.obs[:, 1])  # env i is seeded with seed + i
 
 
+def test_policy_noise_is_not_env_zeros_stream():
+    # Gymnasium seeds env 0 exactly like np.random.default_rng(seed); the policy noise must not reuse it.
+    env = gym.make("Pendulum-v1")
+    pol = _gauss_policy(3, 1, env.action_space.low, env.action_space.high)
+    Collector([_pendulum(7)], pol, seed=123)
+    env0_rng, _ = gym.utils.seeding.np_random(123)  # what env 0's reset(seed=123) installs
+    assert not np.allclose(pol.rng.standard_normal(4), env0_rng.standard_normal(4))
+
+
+def test_rng_state_continues_streams_in_a_new_collector():
+    env = gym.make("Pendulum-v1")
+    low, high = env.action_space.low, env.action_space.high
+    pi = build_gaussian_policy(3, 1, NetConfig((16,)))
+
+    def make():
+        return Collector([_pendulum(10)] * 2, GaussianActorPolicy(pi, None, low, high), seed=3)
+
+    a = make()
+    a.collect(30)  # three whole episodes per env: every env resets at its next step
+    state = a.rng_state()
+    assert len(state["envs"]) == 2 and all(s is not None for s in state["envs"]) and state["policy"]
+    b = make()
+    b.load_rng_state(state)
+    fresh = make()
+    ca, cb, cf = a.collect(20)[0], b.collect(20)[0], fresh.collect(20)[0]
+    # the restored collector draws what the original would have drawn next ...
+    assert np.array_equal(ca.obs, cb.obs) and np.array_equal(ca.actions, cb.actions)
+    # ... not the first episodes again
+    assert not np.array_equal(cb.obs[0], cf.obs[0]) and not np.array_equal(cb.actions, cf.actions)
+    # an env that never reset has no state yet and keeps its first-reset seed
+    assert make().rng_state()["envs"] == [None, None]
+    with pytest.raises(ValueError, match="env states for 1 envs, this collector has 2"):
+        b.load_rng_state({"envs": [state["envs"][0]], "policy": None})
+    with pytest.raises(ValueError, match="not a numpy bit-generator state"):
+        b.load_rng_state({"envs": [{"bit_generator": "os"}, None], "policy": None})
+
+
 def test_reset_options_seeds_info_metrics_and_reward_sums():
     env = OptionsEnv()
     pol = DeterministicActorPolicy(

@@ -139,6 +139,31 @@ def test_worker_exploration_state_round_trip():
     w.close()
 
 
+def test_worker_rng_state_continues_in_a_new_worker():
+    """What a resume does: a new worker with the checkpointed state draws on, it does not replay."""
+    obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
+    weights = random_weights(obs_dim, act_dim, 4)
+    spec = WorkerSpec(env_id="Pendulum-v1", num_envs=2, base_seed=9, algo="trpo", algo_config=TRPO_SMALL,
+                      max_episode_steps=10)
+
+    def worker() -> RolloutWorker:
+        w = RolloutWorker(spec, worker_index=1)
+        w.set_weights(weights, 0)
+        return w
+
+    a, b, fresh = worker(), worker(), worker()
+    a.sample(30)  # whole episodes: every env starts a new one at its next step, as after a resume
+    state = a.get_state()
+    assert len(state["rng"]["envs"]) == 2 and state["rng"]["policy"] is not None
+    b.load_state(state)
+    nxt_a, nxt_b, nxt_fresh = a.sample(10)[0], b.sample(10)[0], fresh.sample(10)[0]
+    np.testing.assert_array_equal(nxt_a.obs, nxt_b.obs)
+    np.testing.assert_array_equal(nxt_a.actions, nxt_b.actions)
+    assert not np.allclose(nxt_b.obs[0], nxt_fresh.obs[0])
+    for w in (a, b, fresh):
+        w.close()
+
+
 def test_concat_batches_joins_env_axis():
     obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
     weights = random_weights(obs_dim, act_dim, 0)

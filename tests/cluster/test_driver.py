@@ -110,6 +110,8 @@ def test_trpo_end_to_end_events_checkpoint_resume(ray_session, tmp_path):
     assert state["learner"]["algo"]["iterations"] == 3 and state["learner"]["version"] == 3
     assert state["config"]["algo"]["name"] == "trpo"
     assert len(state["workers"]) == 2
+    # each worker's env and policy-noise generators, so a resume continues them
+    assert all(len(st["rng"]["envs"]) == 1 and st["rng"]["policy"] for st in state["workers"])
     workers = json.loads((run_dir / "workers.json").read_text())
     assert len(workers["workers"]) == 2 and workers["learner_pid"] > 0
 
