@@ -460,14 +460,15 @@ def remote_learner_class(num_cpus: float = 1.0, num_gpus: float = 0.0):
 
 # ----------------------------------------------------------------------------------------------------------
 def _make_policy(
-    spec: WorkerSpec, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray
+    spec: WorkerSpec, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, seed: int = 0
 ):
     """The worker's policy copy: Gaussian (TRPO) or deterministic (DDPG), built from the algo config.
 
     Built from the network factories directly rather than through ``algo.make_policy()`` so a worker
     never allocates what only the learner needs (value net, optimizers, DDPG's replay buffer). The first
     ``set_weights`` overwrites every parameter and the normalizer statistics; ``load_weights`` is strict,
-    so a shape mismatch between this copy and the learner's actor fails loudly.
+    so a shape mismatch between this copy and the learner's actor fails loudly. ``seed`` seeds the noise
+    generator; a ``Collector`` reseeds it with a stream of its own.
     """
     from algos.networks import build_deterministic_actor, build_gaussian_policy
     from algos.normalizer import RunningMeanStd
@@ -486,8 +487,8 @@ def _make_policy(
         # Same structure as the transferred learner's actor; the values come with the first weights.
         actor.net = residualize(actor.net)
     if spec.algo == "trpo":
-        return GaussianActorPolicy(actor, obs_norm, low, high)
-    return DeterministicActorPolicy(actor, obs_norm)
+        return GaussianActorPolicy(actor, obs_norm, low, high, seed=seed)
+    return DeterministicActorPolicy(actor, obs_norm, seed=seed)
 
 
 def _writable(batch):

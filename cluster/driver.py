@@ -389,8 +389,9 @@ class _Run:
         self.saved_iteration = -1
         self.last_episode_means: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
-        self._eval_pool = None
-        self._evals: collections.deque = collections.deque()  # (env step, future) of running evaluations
+        self._background_pool = None
+        #: (kind, env step, future) of the evaluations and videos running in the background thread
+        self._background: collections.deque = collections.deque()
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self._t_start = time.perf_counter()
         self._wall0 = self.counters.wall_time
@@ -513,15 +514,18 @@ class _Run:
             self.pbar.refresh()
 
     def maybe_video(self) -> None:
+        """Every ``logging.video_every`` iterations record a deterministic rollout of the current weights.
+
+        Rendering (software EGL: about 0.1-0.2 s per frame) runs in the driver's background thread like
+        the evaluations; the mp4 and its TensorBoard frame are written at the env step where it started.
+        """
         every = self.cfg.logging.video_every
         if every and self.counters.iteration % every == 0:
             from cluster.evaluate import record_policy_video
 
-            weights = self.current_weights()
-            frames = record_policy_video(self.cfg, weights, steps=self.cfg.logging.video_steps,
-                                         seed=self.cfg.train.seed, level=self.curriculum.level_for(0))
-            if frames is not None:
-                self.tb.video(frames, self.counters.total_steps)
+            self._in_background("video", record_policy_video, self.cfg, self.current_weights(),
+                                steps=self.cfg.logging.video_steps, seed=self.cfg.train.seed,
+                                level=self.curriculum.level_for(0))
 
     def maybe_eval(self) -> None:
         """Every ``logging.eval_every`` iterations start a deterministic evaluation of the current weights.
@@ -529,34 +533,41 @@ class _Run:
         It runs in a background thread of the driver (the driver itself mostly waits on Ray), so training
         goes on; its ``eval/*`` scalars are written at the env step where it started, once it has finished.
         """
-        self.poll_evals()
         every = self.cfg.logging.eval_every
         if every and self.counters.iteration % every == 0:
-            from concurrent.futures import ThreadPoolExecutor
-
             from cluster.evaluate import evaluate_weights
 
-            if self._eval_pool is None:
-                self._eval_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
-            weights = self.current_weights()
-            future = self._eval_pool.submit(evaluate_weights, self.cfg, weights,
-                                            self.cfg.logging.eval_episodes, self.curriculum.level_for(0))
-            self._evals.append((self.counters.total_steps, future))
+            self._in_background("evaluation", evaluate_weights, self.cfg, self.current_weights(),
+                                self.cfg.logging.eval_episodes, self.curriculum.level_for(0))
 
-    def poll_evals(self, wait: bool = False) -> None:
-        """Write the evaluations that have finished, oldest first (``wait``: wait for all of them)."""
-        while self._evals:
-            step, future = self._evals[0]
+    def _in_background(self, kind: str, fn, *args, **kwargs) -> None:
+        """Run ``fn`` in the driver's one background thread; :meth:`poll_background` logs its result."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.poll_background()
+        if self._background_pool is None:
+            self._background_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
+        future = self._background_pool.submit(fn, *args, **kwargs)
+        self._background.append((kind, self.counters.total_steps, future))
+
+    def poll_background(self, wait: bool = False) -> None:
+        """Write the finished evaluations and videos, oldest first (``wait``: wait for all of them)."""
+        while self._background:
+            kind, step, future = self._background[0]
             if not wait and not future.done():
                 return
-            self._evals.popleft()
+            self._background.popleft()
             try:
-                means = future.result()
-            except Exception as err:  # noqa: BLE001 - an evaluation must not end the run
-                log.warning("evaluation at env step %d failed: %s", step, err)
+                result = future.result()
+            except Exception as err:  # noqa: BLE001 - an evaluation or a video must not end the run
+                log.warning("%s at env step %d failed: %s", kind, step, err)
                 continue
-            self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in means.items()}, step)
-            self.last_eval = dict(means, step=step)
+            if kind == "video":
+                if result is not None:
+                    self.tb.video(result, step)
+            else:
+                self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in result.items()}, step)
+                self.last_eval = dict(result, step=step)
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
         every = self.cfg.checkpoint.every
@@ -609,8 +620,8 @@ class _Run:
         }
 
     def close(self) -> None:
-        if self._eval_pool is not None:  # interrupted: drop evaluations that have not started
-            self._eval_pool.shutdown(wait=False, cancel_futures=True)
+        if self._background_pool is not None:  # interrupted: drop evaluations/videos that have not started
+            self._background_pool.shutdown(wait=False, cancel_futures=True)
         if self.pbar is not None:
             self.pbar.close()
         with contextlib.suppress(Exception):
@@ -824,7 +835,7 @@ def train(cfg, run_dir: Path, resume: Path | None = None, address: str | None = 
         if run.saved_iteration != run.counters.iteration:
             run.checkpoint()
         if not interrupted:
-            run.poll_evals(wait=True)  # the last evaluations still belong to this run's curves
+            run.poll_background(wait=True)  # the last evaluations and videos still belong to this run
         summary = run.summary(interrupted)
         if interrupted:
             print(f"Interrupted at env step {summary['total_steps']}; "
