@@ -406,6 +406,7 @@ class DDPG:
         freeze: Iterable[str] = (),
         load_critic: bool = True,
         residual: bool | None = None,
+        freeze_normalizer: bool | None = None,
     ) -> list[str]:
         """Start from another run's actor (and critic), freeze named layers (thesis 4.9).
 
@@ -417,6 +418,9 @@ class DDPG:
             load_critic: also load the critic (otherwise it keeps its fresh initialization).
             residual: wrap each loaded network as ``head([trunk(x), x])`` (initialized to reproduce the
                 pretrained function). Default: True when ``freeze`` is non-empty.
+            freeze_normalizer: keep the copied observation statistics fixed in this run, so a frozen
+                layer keeps computing the same features of an observation. Default: True when any
+                layer is frozen.
 
         Returns the names of the frozen parameters. Replay buffers, optimizers' moments and counters are
         not transferred (a new task). Mismatched sizes raise ValueError naming both sizes.
@@ -449,6 +453,8 @@ class DDPG:
         for p in self.modules.parameters():
             p.requires_grad_(True)
         self.frozen = freeze_layers(self.modules, names) if names else []
+        if self.obs_norm is not None:
+            self.obs_norm.frozen = bool(self.frozen) if freeze_normalizer is None else bool(freeze_normalizer)
         self._build_targets_and_optimizers()
         return list(self.frozen)
 

@@ -29,6 +29,11 @@ class RunningMeanStd:
         clip: normalized values are clipped to [-clip, clip] (None: no clipping).
         epsilon: initial pseudo-count (with mean 0, var 1), avoids dividing by zero before the
             first update; also added to the variance under the square root.
+
+    Attributes:
+        frozen: when True, :meth:`update` leaves the statistics as they are (frozen-layer transfer keeps
+            the source run's statistics, so a frozen layer sees its inputs normalized as in training).
+            Part of the state; :meth:`merge` is not affected.
     """
 
     def __init__(self, shape: tuple[int, ...] = (), clip: float | None = 10.0, epsilon: float = 1e-4) -> None:
@@ -42,11 +47,17 @@ class RunningMeanStd:
         self.mean = np.zeros(self.shape, dtype=np.float64)
         self.var = np.ones(self.shape, dtype=np.float64)
         self.count = float(epsilon)
+        self.frozen = False
 
     # -- statistics ---------------------------------------------------------------------------
 
     def update(self, x: np.ndarray) -> None:
-        """Add a batch (B, *shape). Non-finite rows are ignored (they would poison the stats)."""
+        """Add a batch (B, *shape). Non-finite rows are ignored (they would poison the stats).
+
+        Does nothing while :attr:`frozen`.
+        """
+        if self.frozen:
+            return
         x = np.asarray(x, dtype=np.float64)
         if x.shape[1:] != self.shape:
             x = x.reshape((-1, *self.shape))
@@ -96,14 +107,16 @@ class RunningMeanStd:
     # -- state --------------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Copies of mean, var and count (count as a 0-d array, so the dict is all-numpy)."""
-        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": np.asarray(self.count)}
+        """Copies of mean, var, count and frozen (the scalars as 0-d arrays, so the dict is all-numpy)."""
+        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": np.asarray(self.count),
+                "frozen": np.asarray(self.frozen)}
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
-        """Restore from :meth:`state_dict`; the shape must match."""
+        """Restore from :meth:`state_dict`; the shape must match (a state without ``frozen``: not frozen)."""
         mean = np.asarray(state["mean"], dtype=np.float64)
         if mean.shape != self.shape:
             raise ValueError(f"normalizer mean shape {mean.shape} != expected {self.shape}")
         self.mean = mean.copy()
         self.var = np.asarray(state["var"], dtype=np.float64).reshape(self.shape).copy()
         self.count = float(np.asarray(state["count"]))
+        self.frozen = bool(np.asarray(state.get("frozen", False)))

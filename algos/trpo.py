@@ -356,6 +356,7 @@ class TRPO:
         freeze: list[str] | tuple[str, ...] | None = None,
         residual: bool = False,
         load_value: bool = True,
+        freeze_normalizer: bool | None = None,
     ) -> list[str]:
         """Start from another run's TRPO policy (and value function), freezing named layers.
 
@@ -369,9 +370,12 @@ class TRPO:
             residual: thesis 4.9 residual head: the policy's mean becomes
                 ``head([trunk(obs), obs])``, initialised to reproduce the pretrained policy.
             load_value: also copy the value network (else it starts fresh).
+            freeze_normalizer: keep the copied observation statistics fixed in this run.
+                Default: True when any layer is frozen.
 
         The pretrained observation statistics are copied too (the trunk expects inputs
-        normalized as in its own run) and keep updating in this run.
+        normalized as in its own run); unless frozen they keep updating in this run, which
+        changes what a frozen layer computes for the same observation.
 
         Returns:
             names of the frozen parameters.
@@ -407,6 +411,9 @@ class TRPO:
             self._make_residual()
         names = list(freeze) if freeze is not None else (["pi.net.trunk"] if residual else [])
         self._frozen = sorted(set(self._frozen) | set(transfer.freeze(self.modules, names)))
+        if self.obs_norm is not None:
+            fix = bool(self._frozen) if freeze_normalizer is None else bool(freeze_normalizer)
+            self.obs_norm.frozen = fix
         self._build_optimizer()
         return list(self._frozen)
 

@@ -99,6 +99,7 @@ class LearnerSpec:
         freeze: layer names to freeze when ``pretrained`` is given.
         residual: residual head for ``pretrained`` (see ``cluster.config.TransferConfig.residual``).
         load_critic: also load the value function / critic from ``pretrained``.
+        freeze_normalizer: keep the pretrained observation statistics fixed (None: when a layer is frozen).
     """
 
     algo: str
@@ -114,6 +115,7 @@ class LearnerSpec:
     freeze: tuple[str, ...] = ()
     residual: bool = False
     load_critic: bool = True
+    freeze_normalizer: bool | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ("trpo", "ddpg"):
@@ -325,19 +327,20 @@ class Learner:
         #: metrics of a deferred fit that state_dict() had to finish early, for the next finish_update()
         self._finished: dict[str, float] = {}
         if spec.pretrained:
-            self.load_pretrained(spec.pretrained, spec.freeze, spec.residual, spec.load_critic)
+            self.load_pretrained(spec.pretrained, spec.freeze, spec.residual, spec.load_critic,
+                                 spec.freeze_normalizer)
 
     def get_pid(self) -> int:
         return os.getpid()
 
     def load_pretrained(self, source, freeze=(), residual: bool = False,
-                        load_critic: bool = True) -> list[str]:
+                        load_critic: bool = True, freeze_normalizer: bool | None = None) -> list[str]:
         """Frozen-layer transfer (thesis 4.9): start from ``source`` and freeze the named layers.
 
         Args:
             source: a checkpoint path/run folder, or an already loaded algorithm state (what the driver
                 sends: ``cluster.transfer.TransferSource.algo_state``).
-            freeze, residual, load_critic: see ``cluster.config.TransferConfig``.
+            freeze, residual, load_critic, freeze_normalizer: see ``cluster.config.TransferConfig``.
 
         Returns the full names of the frozen parameters. Only before the first update.
         """
@@ -345,7 +348,8 @@ class Learner:
 
         if self.num_updates:
             raise RuntimeError("Learner.load_pretrained: the learner has already been updated")
-        return apply_transfer(self.algo, self.spec.algo, source, freeze, residual, load_critic)
+        return apply_transfer(self.algo, self.spec.algo, source, freeze, residual, load_critic,
+                              freeze_normalizer)
 
     def frozen_parameters(self) -> list[str]:
         """Sorted names of the parameters no update changes (empty without transfer)."""

@@ -308,6 +308,10 @@ class TransferConfig:
     critic: bool = True
     """Also start the value function (TRPO) / critic (DDPG) from the checkpoint; ``false`` trains a fresh
     one (its layers cannot then be frozen)."""
+    freeze_normalizer: bool | None = None
+    """Keep the observation statistics copied from the checkpoint fixed during this run, so a frozen layer
+    keeps computing the same features of an observation; ``false`` lets them adapt to the new course.
+    ``null`` (default): fixed exactly when ``freeze`` freezes something. Stored in the run's checkpoints."""
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not str(self.checkpoint).strip():
@@ -318,6 +322,11 @@ class TransferConfig:
             raise ConfigError(
                 f"transfer.freeze: {list(self.freeze)!r} / transfer.residual: {self.residual} need "
                 "transfer.checkpoint (a run folder or ckpt_*.pt file to start from); it is null"
+            )
+        if self.checkpoint is None and self.freeze_normalizer is not None:
+            raise ConfigError(
+                f"transfer.freeze_normalizer: {self.freeze_normalizer} needs transfer.checkpoint (the "
+                "statistics come from it); it is null"
             )
         for i, name in enumerate(self.freeze):
             if not name or name.startswith(".") or name.endswith(".") or " " in name:

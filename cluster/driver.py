@@ -356,7 +356,7 @@ class _Run:
             if self.transfer is not None:
                 tr = cfg.transfer
                 self.frozen = self.learner_get(self.learner.load_pretrained.remote(
-                    self.transfer.algo_state, tuple(tr.freeze), tr.residual, tr.critic))
+                    self.transfer.algo_state, tuple(tr.freeze), tr.residual, tr.critic, tr.freeze_normalizer))
                 log.info("transfer: started from %s (%s); %d frozen parameter tensors: %s",
                          self.transfer.path, self.transfer.source_env, len(self.frozen), self.frozen)
                 self.transfer = dataclasses.replace(self.transfer, algo_state={})  # the learner holds it now

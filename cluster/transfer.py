@@ -55,7 +55,8 @@ class TransferSource:
     residual: bool
 
 
-def apply_transfer(algo: Any, algo_name: str, source: Any, freeze, residual: bool, critic: bool) -> list[str]:
+def apply_transfer(algo: Any, algo_name: str, source: Any, freeze, residual: bool, critic: bool,
+                   freeze_normalizer: bool | None = None) -> list[str]:
     """Load ``source`` into ``algo`` through its ``load_pretrained``; returns the frozen parameter names.
 
     Maps the config's uniform fields onto each algorithm's keywords (TRPO ``load_value``, DDPG
@@ -63,9 +64,11 @@ def apply_transfer(algo: Any, algo_name: str, source: Any, freeze, residual: boo
     """
     names = list(freeze)
     if algo_name == "trpo":
-        frozen = algo.load_pretrained(source, freeze=names, residual=bool(residual), load_value=bool(critic))
+        frozen = algo.load_pretrained(source, freeze=names, residual=bool(residual), load_value=bool(critic),
+                                      freeze_normalizer=freeze_normalizer)
     else:
-        frozen = algo.load_pretrained(source, freeze=names, residual=bool(residual), load_critic=bool(critic))
+        frozen = algo.load_pretrained(source, freeze=names, residual=bool(residual), load_critic=bool(critic),
+                                      freeze_normalizer=freeze_normalizer)
     return list(frozen)
 
 
@@ -177,7 +180,8 @@ def prepare_transfer(cfg, spaces: tuple[int, int, np.ndarray, np.ndarray] | None
     )
     algo = make_algorithm(spec, device="cpu")
     try:
-        frozen = apply_transfer(algo, cfg.algo.name, algo_state, tr.freeze, tr.residual, tr.critic)
+        frozen = apply_transfer(algo, cfg.algo.name, algo_state, tr.freeze, tr.residual, tr.critic,
+                                tr.freeze_normalizer)
     except (ValueError, RuntimeError) as err:  # DDPG lets torch's RuntimeError for shape mismatches through
         text = " ".join(str(err).split())
         if "matches no parameter" in text:

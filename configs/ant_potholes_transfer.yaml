@@ -7,6 +7,8 @@
 #                                     reproduce the source policy exactly (the extra columns start at 0)
 #   transfer.critic: true             the value function starts from the source run too (and stays trainable:
 #                                     the returns of the new course differ)
+#   transfer.freeze_normalizer: null  (default) with a frozen trunk the source run's observation statistics
+#                                     stay fixed, so the trunk keeps computing the same features
 #
 # 1. Train the source run (configs/default.yaml is the 4.8 multi-slope experiment) under a fixed name:
 #      climb train configs/default.yaml --set logging.run_name=multi_slope_source
@@ -65,3 +67,4 @@ transfer:
   freeze: [pi.net.trunk]
   residual: true
   critic: true
+  freeze_normalizer: null   # null: fixed because the trunk is frozen; false lets the statistics adapt

@@ -237,6 +237,18 @@ def test_frozen_layers_bitwise_unchanged_after_many_updates():
         assert torch.equal(tgt[k], named[k])
 
 
+def test_transfer_keeps_observation_statistics_fixed_when_layers_are_frozen():
+    src = DDPG(3, 2, LOW, HIGH, _cfg(normalize_observations=True), seed=0)
+    src.update(_batch(20, 2))
+    for kw, fixed in (({"freeze": ["actor.net.trunk"]}, True), ({}, False),
+                      ({"freeze": ["actor.net.trunk"], "freeze_normalizer": False}, False)):
+        dst = DDPG(3, 2, LOW, HIGH, _cfg(normalize_observations=True), seed=1)
+        dst.load_pretrained(src.state_dict(), **kw)
+        mean0 = dst.obs_norm.mean.copy()
+        dst.update(_batch(20, 2, seed=7))
+        assert dst.obs_norm.frozen is fixed and np.array_equal(dst.obs_norm.mean, mean0) is fixed, kw
+
+
 def test_transfer_state_round_trip_keeps_structure_and_freezing():
     src = DDPG(3, 2, LOW, HIGH, _cfg(), seed=0)
     dst = DDPG(3, 2, LOW, HIGH, _cfg(), seed=1)

@@ -111,6 +111,31 @@ def test_plain_freeze_without_residual_head(pretrained):
     assert not torch.equal(before["net.out.weight"], after["net.out.weight"])
 
 
+def test_normalizer_stays_fixed_under_frozen_layers_unless_asked(pretrained):
+    src, path = pretrained
+    mean0 = src.obs_norm.mean.copy()
+
+    def after_training(**kw) -> TRPO:
+        algo = TRPO(3, 1, LOW, HIGH, CFG, seed=2)
+        algo.load_pretrained(path, **kw)
+        _train(algo, Collector([lambda: gym.make("Pendulum-v1")] * 2, algo.make_policy(), seed=8), 2)
+        return algo
+
+    frozen = after_training(freeze=["pi.net.trunk"])  # default: fixed, since a layer is frozen
+    assert frozen.obs_norm.frozen and np.array_equal(frozen.obs_norm.mean, mean0)
+    # the frozen trunk therefore still computes what it computed in the source run
+    obs = torch.as_tensor(frozen.obs_norm.normalize(np.ones((1, 3))))
+    assert torch.equal(frozen.pi.net.trunk(obs), src.pi.net.trunk(obs))
+    # kept through a checkpoint (a resumed transfer stays fixed)
+    again = TRPO(3, 1, LOW, HIGH, CFG, seed=3)
+    again.load_state_dict(copy.deepcopy(frozen.state_dict()))
+    assert again.obs_norm.frozen
+    adapting = after_training(freeze=["pi.net.trunk"], freeze_normalizer=False)
+    assert not adapting.obs_norm.frozen and not np.array_equal(adapting.obs_norm.mean, mean0)
+    finetuned = after_training()  # nothing frozen: the statistics keep adapting
+    assert not finetuned.obs_norm.frozen and not np.array_equal(finetuned.obs_norm.mean, mean0)
+
+
 def test_mismatched_sizes_and_unknown_layers_raise_value_error(pretrained):
     _, path = pretrained
     with pytest.raises(ValueError, match=r"observation size 3 .* observation size 4"):

@@ -395,7 +395,7 @@ def test_transfer_section_defaults_off_and_round_trips():
     assert cfg.transfer.freeze == ("pi.net.trunk", "vf.net.trunk.0") and cfg.transfer.enabled
     assert config_to_dict(cfg)["transfer"] == {
         "checkpoint": "runs/a", "freeze": ["pi.net.trunk", "vf.net.trunk.0"], "residual": True,
-        "critic": True}
+        "critic": True, "freeze_normalizer": None}
     assert config_from_dict(yaml.safe_load(yaml.safe_dump(config_to_dict(cfg)))) == cfg
     # --set reaches it like any other field
     cfg = config_from_dict({}, ["transfer.checkpoint=runs/b", "transfer.freeze=[pi.net.trunk.0]"])
@@ -418,6 +418,9 @@ def test_transfer_section_defaults_off_and_round_trips():
     ({"checkpoint": "r", "residul": True}, "trpo",
      "transfer.residul: unknown key (did you mean 'residual'?)"),
     ({"checkpoint": "r", "critic": "yes"}, "trpo", "transfer.critic: 'yes' is not a bool"),
+    ({"freeze_normalizer": True}, "trpo", "transfer.freeze_normalizer: True needs transfer.checkpoint"),
+    ({"checkpoint": "r", "freeze_normalizer": "no"}, "ddpg",
+     "transfer.freeze_normalizer: 'no' is not a bool"),
 ])
 def test_transfer_fields_are_validated_at_load_time(transfer, algo, fragment):
     with pytest.raises(ConfigError) as err:

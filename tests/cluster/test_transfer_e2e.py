@@ -106,6 +106,11 @@ def test_run_b_starts_from_a_and_keeps_the_frozen_layers_bitwise(run_a, tmp_path
     assert head.shape == (3, 16 + 11)
     assert not torch.equal(head[:, :16], torch.as_tensor(pi_a["net.out.weight"]))  # trainable part moved
     assert not torch.equal(torch.as_tensor(vf_b["net.out.weight"]), torch.as_tensor(vf_a["net.out.weight"]))
+    # the observation statistics stayed A's (the trunk is frozen), so the trunk's features did not move
+    norm_a = load_checkpoint(run_a)["learner"]["algo"]["obs_norm"]
+    assert all(torch.equal(torch.as_tensor(norm_a[k]), torch.as_tensor(algo_b["obs_norm"][k]))
+               for k in ("mean", "var", "count"))
+    assert bool(algo_b["obs_norm"]["frozen"])
     # the config stored in B's checkpoint records where it came from
     assert state_b["config"]["transfer"]["checkpoint"] == str(run_a)
     assert state_b["config"]["transfer"]["freeze"] == FROZEN
