@@ -195,6 +195,15 @@ class TRPO:
                 f"batch.exploratory has {int(batch.exploratory.sum())} exploratory steps; TRPO is on-policy "
                 "and explores through its Gaussian policy: use exploration kind 'none'"
             )
+        if batch.raw_actions is not None:
+            executed = np.clip(batch.raw_actions, self.action_low, self.action_high)
+            off = np.abs(batch.actions - executed) > 1e-5 * (1.0 + np.abs(executed))
+            if off.any():
+                # e.g. a uniform warm-up (exploration.warmup_steps) replaced the policy's actions
+                raise ValueError(
+                    f"batch.actions differ from the clipped policy samples (raw_actions) at {int(off.sum())} "
+                    "entries: the executed actions did not come from the policy, and TRPO is on-policy"
+                )
         cfg = self.config
         t_len, n_env = batch.num_steps, batch.num_envs
         b = t_len * n_env

@@ -699,6 +699,15 @@ def _check_cross_fields(cfg: ExperimentConfig) -> None:
             f"train.steps_per_iteration: {cfg.train.steps_per_iteration} is larger than "
             f"train.total_steps = {cfg.train.total_steps}"
         )
+    ex = cfg.exploration
+    if cfg.algo.name == "trpo" and (ex.kind != "none" or ex.warmup_steps):
+        field, value = ("exploration.kind", repr(ex.kind)) if ex.kind != "none" else (
+            "exploration.warmup_steps", str(ex.warmup_steps))
+        raise ConfigError(
+            f"{field}: {value} does not work with TRPO, which is on-policy and explores through its own "
+            "Gaussian policy (actions from another process have no probability under it); use "
+            "exploration: {kind: none, warmup_steps: 0}"
+        )
     _check_transfer_names(cfg)
 
 

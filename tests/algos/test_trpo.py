@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from algos.collector import Collector
-from algos.config import NetConfig, TRPOConfig
+from algos.config import ExplorationConfig, NetConfig, TRPOConfig
+from algos.exploration import make_exploration
 from algos.networks import gaussian_kl
 from algos.trpo import TRPO
 
@@ -173,6 +174,13 @@ def test_bad_inputs_raise_value_error():
     other, col2 = _setup("InvertedPendulum-v5", n_env=1)
     with pytest.raises(ValueError, match="sizes"):
         other.update(batch)
+    # a uniform warm-up replaces the policy's actions without flagging them exploratory
+    warm = make_exploration(ExplorationConfig(warmup_steps=50), 2, np.array([-2.0]), np.array([2.0]))
+    col_warm = Collector([lambda: gym.make("Pendulum-v1")] * 2, algo.make_policy(), exploration=warm, seed=1)
+    warm_batch, _ = col_warm.collect(8)
+    assert not warm_batch.exploratory.any()
+    with pytest.raises(ValueError, match="did not come from the policy"):
+        algo.update(warm_batch)
     batch.exploratory[0, 0] = True
     with pytest.raises(ValueError, match="exploratory"):
         algo.update(batch)

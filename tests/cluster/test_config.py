@@ -277,6 +277,8 @@ def test_parse_override_keeps_strings_and_numbers_apart():
         ({"algo": {"name": "ddpg", "max_kl": 0.01}}, "algo.max_kl: unknown key"),
         ({"exploration": {"kind": "noisy"}}, "exploration.kind='noisy' is not one of"),
         ({"exploration": {"ou_sigma": -1}}, "exploration.ou_sigma=-1.0 is outside"),
+        ({"exploration": {"kind": "gaussian"}}, "exploration.kind: 'gaussian' does not work with TRPO"),
+        ({"exploration": {"warmup_steps": 100}}, "exploration.warmup_steps: 100 does not work with TRPO"),
         ({"workers": {"num_workers": 0}}, "workers.num_workers: 0 is out of range [1, 1024]"),
         ({"workers": {"envs_per_worker": -2}}, "workers.envs_per_worker: -2 is out of range"),
         ({"workers": {"cpus_per_worker": 0}}, "workers.cpus_per_worker: 0.0 is out of range (0, 256]"),
