@@ -295,16 +295,37 @@ class RolloutWorker:
             state["exploration"] = self.exploration.state_dict()
         return state
 
-    def load_state(self, state: dict) -> None:
-        """Restore :meth:`get_state` (of the worker with the same index and env count).
+    def load_state(self, state: dict) -> dict[str, str]:
+        """Restore :meth:`get_state` of the worker with the same index; returns what it skipped.
 
         The envs start new episodes from the restored generators (running episodes are not saved).
-        A state without ``"rng"`` (an older checkpoint) leaves the generators as this worker seeded them.
+        A part that does not fit this worker (another env count or exploration kind: the config changed
+        between the run and its resume) is skipped, and so is a part the state lacks (an older
+        checkpoint): the worker keeps what its own seeds gave it. Returns ``{part: reason}`` for every
+        skipped part (``"exploration"``, ``"rng"``), empty when everything was restored.
         """
-        if self.exploration is not None and state.get("exploration") is not None:
-            self.exploration.load_state_dict(state["exploration"])
-        if state.get("rng") is not None:
-            self.collector.load_rng_state(state["rng"])
+        skipped: dict[str, str] = {}
+        ex_state = state.get("exploration")
+        if self.exploration is not None:
+            if ex_state is None:
+                skipped["exploration"] = "the checkpoint holds no exploration state"
+            else:
+                mine = self.exploration.state_dict()
+                try:
+                    self.exploration.load_state_dict(ex_state)  # checks kind and env count
+                except (ValueError, KeyError, TypeError) as err:
+                    self.exploration.load_state_dict(mine)  # undo a partial load
+                    skipped["exploration"] = str(err)
+        rng = state.get("rng")
+        envs = rng.get("envs") if isinstance(rng, dict) else None
+        if envs is None:
+            skipped["rng"] = "the checkpoint holds no env generator states"
+        elif len(envs) != self.spec.num_envs:
+            skipped["rng"] = (f"checkpoint has generators for {len(envs)} envs, this worker has "
+                              f"{self.spec.num_envs}")
+        else:
+            self.collector.load_rng_state(rng)
+        return skipped
 
     def close(self) -> None:
         close = getattr(self.collector, "close", None)

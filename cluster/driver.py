@@ -274,7 +274,12 @@ class WorkerPool:
             log.warning("checkpoint has %d worker states, run has %d workers: exploration and env RNG states "
                         "not restored (the workers start from shifted seeds)", len(states), len(self.slots))
             return
-        self._ray.get([s.actor.load_state.remote(st) for s, st in zip(self.slots, states, strict=True) if st])
+        pairs = zip(self.slots, states, strict=True)
+        refs = {i: slot.actor.load_state.remote(st) for i, (slot, st) in enumerate(pairs) if st}
+        for i, ref in refs.items():
+            for part, reason in self._ray.get(ref).items():
+                log.warning("worker %d: %s state not restored (%s); it starts from shifted seeds",
+                            i, part, reason)
 
     def shutdown(self) -> None:
         for slot in self.slots:

@@ -164,6 +164,32 @@ def test_worker_rng_state_continues_in_a_new_worker():
         w.close()
 
 
+def test_worker_state_from_another_env_count_or_exploration_is_skipped_not_fatal():
+    """A resume after the config changed (envs per worker, exploration kind) keeps the worker's own seeds."""
+    def ddpg_worker(num_envs: int, kind: str, warmup: int = 0) -> RolloutWorker:
+        spec = WorkerSpec(env_id="Pendulum-v1", num_envs=num_envs, algo="ddpg",
+                          algo_config=DDPGConfig(actor_net=SMALL, critic_net=SMALL),
+                          exploration_config=ExplorationConfig(kind=kind, warmup_steps=warmup))
+        return RolloutWorker(spec, 0)
+
+    src = ddpg_worker(2, "ou", warmup=3)
+    src.collector.collect(4)
+    state = src.get_state()
+    same = ddpg_worker(2, "ou", warmup=3)
+    assert same.load_state(state) == {} and same.exploration.calls == 4
+    more_envs = ddpg_worker(3, "ou", warmup=3)
+    before = more_envs.exploration.state_dict()
+    skipped = more_envs.load_state(state)
+    assert set(skipped) == {"exploration", "rng"}
+    assert "3" in skipped["rng"] and "num_envs" in skipped["exploration"]
+    assert more_envs.exploration.calls == before["calls"] == 0  # the partial load was undone
+    other_kind = ddpg_worker(2, "gaussian")
+    assert set(other_kind.load_state(state)) == {"exploration"}  # the env generators still fit
+    assert set(ddpg_worker(2, "ou").load_state({"worker_index": 0})) == {"exploration", "rng"}
+    for w in (src, same, more_envs, other_kind):
+        w.close()
+
+
 def test_concat_batches_joins_env_axis():
     obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
     weights = random_weights(obs_dim, act_dim, 0)

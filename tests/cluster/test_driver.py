@@ -124,6 +124,12 @@ def test_trpo_end_to_end_events_checkpoint_resume(ray_session, tmp_path):
     assert state["learner"]["algo"]["iterations"] == 5  # the learner continued, not restarted
     steps = [s for s, _ in event_scalars(run_dir)[tags.ENV_STEPS_PER_SEC]]
     assert steps == [256, 512, 768, 1024, 1280]
+    # a resume with another env count cannot restore the env generators: it warns and goes on
+    assert main(["train", str(cfg), "--resume", str(run_dir), "--no-progress",
+                 "--set", "train.total_steps=1536", "--set", "workers.envs_per_worker=2"]) == 0
+    state = load_checkpoint(run_dir)
+    assert state["counters"]["total_steps"] == 1536 and state["counters"]["resumes"] == 2
+    assert all(len(st["rng"]["envs"]) == 2 for st in state["workers"])
 
 
 @pytest.mark.slow
