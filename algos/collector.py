@@ -20,9 +20,9 @@ one is handled like a non-finite step.
 
 Seeding: env i is reset with ``seed = seed + i`` at its first reset only (later resets continue
 the env's own generator); the policy's noise generator, when it has a ``seed`` method, is reseeded
-with ``SeedSequence(seed, spawn_key=(POLICY_STREAM,))``: a stream of its own, not the one env 0 gets
-from ``seed`` (Gymnasium seeds an env exactly like ``np.random.default_rng(seed)``). Give each worker
-a distinct base seed (e.g. ``base + worker_index * K``).
+with ``algos.seeding.stream(seed, POLICY_NOISE)``: a stream of its own, not the one env 0 gets from
+``seed`` (Gymnasium seeds an env exactly like ``np.random.default_rng(seed)``). Give each worker a
+distinct base seed (e.g. ``base + worker_index * K``).
 
 Resuming: :meth:`Collector.rng_state` returns the generators' states (every env's ``np_random``
 and the policy's noise generator) as plain containers, and :meth:`Collector.load_rng_state` puts
@@ -39,10 +39,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from algos import seeding
 from algos.storage import TransitionBatch
-
-#: ``spawn_key`` of the policy's noise stream (see the module docstring on seeding).
-POLICY_STREAM = 1
 
 
 def _generator(state: dict[str, Any]) -> np.random.Generator:
@@ -115,7 +113,7 @@ class Collector:
         self.exploration = exploration
         self.seed = int(seed)
         if hasattr(policy, "seed") and callable(policy.seed):
-            policy.seed(np.random.SeedSequence(self.seed, spawn_key=(POLICY_STREAM,)))
+            policy.seed(seeding.stream(self.seed, seeding.POLICY_NOISE))
         self.unstable_exceptions = tuple(unstable_exceptions)
 
         self.total_steps = 0

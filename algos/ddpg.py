@@ -37,6 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from algos import seeding
 from algos.config import DDPGConfig
 from algos.maths import polyak_update
 from algos.networks import QCritic, build_deterministic_actor
@@ -145,9 +146,12 @@ class DDPG:
         self.obs_norm = (
             RunningMeanStd((self.obs_dim,), clip=cfg.obs_clip) if cfg.normalize_observations else None
         )
-        self.replay = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, seed=self.seed)
+        # samplers apart from the envs' streams (seeded with small integers from the same run seed)
+        self.replay = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim,
+                                   seed=seeding.stream(self.seed, seeding.LEARNER, 0))
         self.replay_explore = (
-            ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, seed=self.seed + 1)
+            ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim,
+                         seed=seeding.stream(self.seed, seeding.LEARNER, 1))
             if cfg.exploration_buffer == "separate"
             else None
         )

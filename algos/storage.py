@@ -149,12 +149,13 @@ class ReplayBuffer:
     Args:
         capacity: maximum number of transitions; the oldest are overwritten.
         obs_dim, act_dim: D, A.
-        seed: seed of the sampling generator (no global RNG).
+        seed: seed of the sampling generator (an int or a ``SeedSequence``; no global RNG).
     """
 
     _KEYS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "exploratory")
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int = 0) -> None:
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int,
+                 seed: int | np.random.SeedSequence = 0) -> None:
         for name, v in (("capacity", capacity), ("obs_dim", obs_dim), ("act_dim", act_dim)):
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"{name}={v!r} must be an integer >= 1")

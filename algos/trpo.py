@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos import transfer
+from algos import seeding, transfer
 from algos.config import TRPOConfig
 from algos.maths import (
     backtracking_line_search,
@@ -112,8 +112,9 @@ class TRPO:
         self.modules = nn.ModuleDict({"pi": self.pi, "vf": self.vf})
         self.obs_norm = RunningMeanStd((obs_dim,), clip=cfg.obs_clip) if cfg.normalize_observations else None
         self.ret_norm = RunningMeanStd((), clip=None) if cfg.normalize_values else None
-        self.rng = np.random.default_rng(seed)
-        self.act_rng = np.random.default_rng(seed + 1)
+        # streams apart from the envs' (seeded with small integers from the same run seed; algos/seeding.py)
+        self.rng = np.random.default_rng(seeding.stream(seed, seeding.LEARNER, 0))
+        self.act_rng = np.random.default_rng(seeding.stream(seed, seeding.LEARNER, 1))
         self.iterations = 0
         self.total_steps = 0
         self._residual = False

@@ -222,8 +222,9 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     }
 
 
-#: Offset of the evaluation seeds from ``train.seed`` (workers use ``train.seed + i``, far below it).
-EVAL_SEED_OFFSET = 1_000_000
+#: Offset of the evaluation seeds from ``train.seed``. Training envs use ``train.seed + i`` plus
+#: ``1_000_003`` per resume that could not restore their generators: far below it.
+EVAL_SEED_OFFSET = 2**40
 
 
 def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = None) -> dict[str, float]:

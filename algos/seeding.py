@@ -1,0 +1,23 @@
+"""Named random streams, so that no two parts of a run draw the same numbers by accident.
+
+Gymnasium seeds an env with ``reset(seed=s)`` exactly as ``numpy.random.default_rng(s)`` would
+(``SeedSequence(s)``, an empty spawn key). Env k of worker i gets ``s = train.seed + i*K + k``, so any
+other generator seeded with a small integer derived from ``train.seed`` (the learner's, a worker's
+policy noise) would replay one env's stream. Every other generator is therefore built from
+``SeedSequence(seed, spawn_key=(stream, *sub))``: the spawn key is mixed into the state, so these
+streams are distinct from every env's and from each other (NumPy's documented way to split streams).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A rollout worker's policy noise (TRPO's Gaussian actions).
+POLICY_NOISE = 1
+#: The learner: TRPO's minibatch / action generators, DDPG's replay samplers (sub-keys 0, 1, ...).
+LEARNER = 2
+
+
+def stream(seed: int, key: int, *sub: int) -> np.random.SeedSequence:
+    """``SeedSequence(seed, spawn_key=(key, *sub))``: give it to ``np.random.default_rng``."""
+    return np.random.SeedSequence(int(seed), spawn_key=(int(key), *(int(s) for s in sub)))
