@@ -432,7 +432,9 @@ class Learner:
         else:
             algo_state = self.algo.state_dict()
         return {
-            "algo": algo_state,
+            # CPU copies: the driver that receives this may have no GPU (a CUDA tensor would not unpickle
+            # there), and a copy cannot change under the caller when the learner trains on
+            "algo": _cpu_copy(algo_state),
             "version": self.version,
             "num_updates": self.num_updates,
             "torch_rng": torch.get_rng_state(),
@@ -514,6 +516,19 @@ def _make_policy(
     if spec.algo == "trpo":
         return GaussianActorPolicy(actor, obs_norm, low, high, seed=seed)
     return DeterministicActorPolicy(actor, obs_norm, seed=seed)
+
+
+def _cpu_copy(obj):
+    """``obj`` with every torch tensor inside (dicts, lists, tuples) replaced by a detached CPU copy."""
+    import torch
+
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().to("cpu", copy=True)
+    if isinstance(obj, dict):
+        return {k: _cpu_copy(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_cpu_copy(v) for v in obj)
+    return obj
 
 
 def _writable(batch):

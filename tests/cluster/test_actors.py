@@ -348,3 +348,9 @@ def test_ddpg_learner_checkpoint_replay_is_optional():
     assert metrics["grad_steps"] > 0
     assert "obs" not in learner.state_dict(include_replay=False)["algo"]["replay"]
     assert learner.state_dict(include_replay=True)["algo"]["replay"]["obs"].shape == (40, 3)
+    # the state holds CPU copies (a driver without a GPU can unpickle it; later updates do not change it)
+    state = learner.state_dict()["algo"]
+    tensors = [t for part in ("actor", "critic", "actor_target") for t in state[part].values()]
+    assert tensors and all(t.device.type == "cpu" for t in tensors)
+    live = dict(learner.algo.actor.named_parameters())
+    assert all(t.data_ptr() != live[k].data_ptr() for k, t in state["actor"].items() if k in live)
