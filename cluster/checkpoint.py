@@ -46,6 +46,7 @@ __all__ = [
     "list_checkpoints",
     "load_checkpoint",
     "save_checkpoint",
+    "set_aside_newer",
 ]
 
 FORMAT_MARKER = "climb-rl-checkpoint"
@@ -146,6 +147,31 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     """The newest checkpoint file of a run folder, or None when there is none."""
     found = list_checkpoints(run_dir)
     return found[-1] if found else None
+
+
+def set_aside_newer(run_dir: str | Path, iteration: int) -> Path | None:
+    """Move the checkpoints of iterations after ``iteration`` into ``checkpoints/superseded-<UTC time>/``.
+
+    Resuming from an older checkpoint starts a new branch of the run: without this, the abandoned
+    branch's newer files would outrank the resumed run's own (``latest_checkpoint``, pruning to
+    ``keep``). They are moved, not deleted. Returns the folder they went to, or None if there were none.
+    """
+    newer = [p for p in list_checkpoints(run_dir) if int(_NAME_RE.match(p.name).group(1)) > int(iteration)]
+    if not newer:
+        return None
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%d-%H%M%S")
+    dest = newer[0].parent / f"superseded-{stamp}"
+    suffix = 1
+    while dest.exists():
+        suffix += 1
+        dest = newer[0].parent / f"superseded-{stamp}-{suffix}"
+    dest.mkdir()
+    for p in newer:
+        for f in (p, p.with_suffix(".json")):
+            if f.exists():
+                os.replace(f, dest / f.name)
+    _fsync_dir(newer[0].parent)
+    return dest
 
 
 # ------------------------------------------------------------------------------------------------

@@ -298,7 +298,7 @@ class _Run:
     def __init__(self, cfg, run_dir: Path, resume: Path | None, progress: bool):
         import ray
 
-        from cluster.checkpoint import latest_checkpoint, load_checkpoint
+        from cluster.checkpoint import latest_checkpoint, load_checkpoint, set_aside_newer
         from cluster.config import config_to_dict
         from cluster.tb import TBLogger
         from curricula.factory import make_curriculum
@@ -316,6 +316,12 @@ class _Run:
             self.counters = Counters.from_dict(resume_state["counters"])
             self.counters.resumes += 1
             self._restarts_at_start = self.counters.worker_restarts
+        if resume is not None:
+            # resuming an older checkpoint of this run: its newer ones belong to the abandoned branch
+            moved = set_aside_newer(run_dir, self.counters.iteration)
+            if moved is not None:
+                log.warning("resuming iteration %d: the run's newer checkpoints were moved to %s",
+                            self.counters.iteration, moved)
         self.last_checkpoint: Path | None = latest_checkpoint(run_dir) if run_dir.is_dir() else None
         if resume is not None:
             self.last_checkpoint = _resolve_ckpt(resume)

@@ -20,6 +20,7 @@ from cluster.checkpoint import (
     list_checkpoints,
     load_checkpoint,
     save_checkpoint,
+    set_aside_newer,
 )
 
 torch.set_num_threads(1)
@@ -111,6 +112,22 @@ def test_keeps_the_newest_k_and_finds_the_latest(tmp_path):
     assert load_checkpoint(tmp_path)["it"] == 11
     assert load_checkpoint(tmp_path / "checkpoints")["it"] == 11
     assert load_checkpoint(tmp_path / "checkpoints" / "ckpt_000003.pt")["it"] == 3
+
+
+def test_resuming_an_older_checkpoint_sets_the_newer_ones_aside(tmp_path):
+    for it in (10, 20, 30):
+        save_checkpoint(tmp_path, it, {"it": it}, keep=3)
+    assert set_aside_newer(tmp_path, 30) is None  # resuming the newest: nothing to move
+    moved = set_aside_newer(tmp_path, 10)
+    assert moved is not None and moved.parent == tmp_path / "checkpoints"
+    assert sorted(p.name for p in moved.iterdir()) == [
+        "ckpt_000020.json", "ckpt_000020.pt", "ckpt_000030.json", "ckpt_000030.pt"]  # kept, not deleted
+    # the resumed branch's own checkpoints are now the newest, and pruning keeps them
+    for it in (11, 12, 13):
+        save_checkpoint(tmp_path, it, {"it": it}, keep=2)
+    assert [p.name for p in list_checkpoints(tmp_path)] == ["ckpt_000012.pt", "ckpt_000013.pt"]
+    assert load_checkpoint(tmp_path)["it"] == 13
+    assert load_checkpoint(moved / "ckpt_000030.pt")["it"] == 30  # the abandoned branch still loads
 
 
 def test_saving_the_same_iteration_again_replaces_it(tmp_path):

@@ -130,6 +130,15 @@ def test_trpo_end_to_end_events_checkpoint_resume(ray_session, tmp_path):
     state = load_checkpoint(run_dir)
     assert state["counters"]["total_steps"] == 1536 and state["counters"]["resumes"] == 2
     assert all(len(st["rng"]["envs"]) == 2 for st in state["workers"])
+    # resuming an older checkpoint starts a branch: the newer checkpoint is set aside, not left to win
+    older = run_dir / "checkpoints" / "ckpt_000005.pt"
+    assert main(["train", str(cfg), "--resume", str(older), "--no-progress",
+                 "--set", "train.total_steps=1536"]) == 0
+    state = load_checkpoint(run_dir)  # the new branch's iteration 6 (1 env per worker again) ...
+    assert state["counters"]["iteration"] == 6 and state["counters"]["resumes"] == 2
+    assert all(len(st["rng"]["envs"]) == 1 for st in state["workers"])
+    (aside,) = (run_dir / "checkpoints").glob("superseded-*")  # ... and the abandoned one's, kept
+    assert all(len(st["rng"]["envs"]) == 2 for st in load_checkpoint(aside / "ckpt_000006.pt")["workers"])
 
 
 @pytest.mark.slow
