@@ -178,6 +178,20 @@ class Collector:
         if state.get("policy") is not None and getattr(self.policy, "rng", None) is not None:
             self.policy.rng = _generator(state["policy"])
 
+    def reseed(self, seed: np.random.SeedSequence) -> None:
+        """Fresh generators spawned from ``seed`` for every env and the policy noise (a restarted worker).
+
+        Each env starts a new episode at its next step from its new generator, without the first-reset
+        seed (which would replay the run's first episodes).
+        """
+        children = seed.spawn(self.num_envs + 1)
+        for i, env in enumerate(self.envs):
+            env.unwrapped.np_random = np.random.default_rng(children[i])
+            self._first_reset[i] = False
+            self._needs_reset[i] = True
+        if getattr(self.policy, "rng", None) is not None:
+            self.policy.rng = np.random.default_rng(children[-1])
+
     def close(self) -> None:
         for env in self.envs:
             env.close()

@@ -212,6 +212,11 @@ class _Base:
             "exploring": self._exploring.copy(),
         }
 
+    def reseed(self, seed: np.random.SeedSequence) -> None:
+        """Replace the per-env generators by fresh ones spawned from ``seed`` (a restarted worker must not
+        replay its first start's noise); the strategy's other state is kept."""
+        self._rngs = [np.random.default_rng(s) for s in seed.spawn(self.num_envs)]
+
     def _load_base_state(self, state: dict[str, Any]) -> None:
         if state.get("kind") != self.kind or int(state.get("num_envs", -1)) != self.num_envs:
             raise ValueError(
@@ -671,6 +676,16 @@ class UniformWarmup:
             u = self._rng.uniform(-1.0, 1.0, size=(self.num_envs, self.action_dim))
             return self.box.from_unit(u)
         return self.inner.action(policy_action, obs)
+
+    def reseed(self, seed: np.random.SeedSequence) -> None:
+        """Fresh generators for the warm-up and the wrapped strategy (see ``_Base.reseed``)."""
+        own, inner = seed.spawn(2)
+        self._rng = np.random.default_rng(own)
+        self.inner.reseed(inner)
+
+    def skip_calls(self, calls: int) -> None:
+        """Count ``calls`` calls as made (a restarted worker's lost progress through the warm-up)."""
+        self.calls += max(0, int(calls))
 
     def state_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "calls": self.calls, "rng": self._rng.bit_generator.state,

@@ -16,6 +16,8 @@ import numpy as np
 POLICY_NOISE = 1
 #: The learner: TRPO's minibatch / action generators, DDPG's replay samplers (sub-keys 0, 1, ...).
 LEARNER = 2
+#: A rollout worker after its n-th restart (sub-keys: worker index, n): envs, policy noise, exploration.
+RESTART = 3
 
 
 def stream(seed: int, key: int, *sub: int) -> np.random.SeedSequence:

@@ -327,6 +327,35 @@ class RolloutWorker:
             self.collector.load_rng_state(rng)
         return skipped
 
+    def restore_after_restart(self, state: dict | None, restart: int,
+                              steps_since_state: int) -> dict[str, str]:
+        """Bring a worker that Ray restarted (its constructor ran again) back to where the run is.
+
+        Args:
+            state: the driver's last :meth:`get_state` of this worker (its last checkpoint or resume), or
+                None: exploration progress such as PolyRL's chain statistics comes back from it.
+            restart: how many times this worker has been restarted (1 for the first restart).
+            steps_since_state: env steps the worker delivered after ``state`` was taken (after the
+                driver started, without a state): the uniform warm-up counts them as done, so it does not
+                run again in the middle of training.
+
+        Every generator (envs, policy noise, exploration) is then replaced by a fresh stream keyed by
+        ``(worker index, restart)``, so the restarted worker does not replay numbers it already drew.
+        Returns what :meth:`load_state` skipped.
+        """
+        from algos import seeding
+
+        skipped = self.load_state(state) if state else {}
+        k = self.spec.num_envs
+        if self.exploration is not None and hasattr(self.exploration, "skip_calls"):
+            self.exploration.skip_calls(int(steps_since_state) // k)
+        seq = seeding.stream(self.spec.base_seed, seeding.RESTART, self.worker_index, int(restart))
+        own, explore = seq.spawn(2)
+        self.collector.reseed(own)
+        if self.exploration is not None:
+            self.exploration.reseed(explore)
+        return skipped
+
     def close(self) -> None:
         close = getattr(self.collector, "close", None)
         if callable(close):

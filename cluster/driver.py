@@ -125,6 +125,11 @@ class _Slot:
     incarnation: str = ""
     pid: int = -1
     hostname: str = ""
+    restarts: int = 0
+    #: the worker's last known state (``RolloutWorker.get_state`` at the last checkpoint or resume) ...
+    state: dict | None = None
+    #: ... and the env steps it delivered since (what a restart has to make up for)
+    steps_since_state: int = 0
 
 
 class WorkerPool:
@@ -213,6 +218,7 @@ class WorkerPool:
             log.warning("worker %d restarted between calls (pid %s -> %s)", i, slot.pid, meta["pid"])
             self.recover(i)
             return None
+        slot.steps_since_state += int(meta["steps"])
         held = meta["weights_version"]
         if held < 0 or (expect_version is not None and held != expect_version):
             log.warning("worker %d sampled with weights v%s, expected %s; resending", i,
@@ -248,6 +254,9 @@ class WorkerPool:
                 ) from None
         if info["incarnation"] != slot.incarnation:
             self.restarts += 1
+            slot.restarts += 1
+            # calls are ordered per actor: this runs before the next sample
+            slot.actor.restore_after_restart.remote(slot.state, slot.restarts, slot.steps_since_state)
         self._adopt(slot, info)
         self.resync(i)
         self._changed()
@@ -264,9 +273,12 @@ class WorkerPool:
         out = []
         for slot in self.slots:
             try:
-                out.append(self._ray.get(slot.actor.get_state.remote(), timeout=120))
+                state = self._ray.get(slot.actor.get_state.remote(), timeout=120)
             except (self._ray.exceptions.RayActorError, self._ray.exceptions.GetTimeoutError):
-                out.append(None)
+                state = None
+            else:
+                slot.state, slot.steps_since_state = state, 0
+            out.append(state)
         return out
 
     def load_states(self, states: list[dict | None]) -> None:
@@ -276,6 +288,9 @@ class WorkerPool:
             return
         pairs = zip(self.slots, states, strict=True)
         refs = {i: slot.actor.load_state.remote(st) for i, (slot, st) in enumerate(pairs) if st}
+        for slot, st in zip(self.slots, states, strict=True):
+            if st:
+                slot.state, slot.steps_since_state = st, 0
         for i, ref in refs.items():
             for part, reason in self._ray.get(ref).items():
                 log.warning("worker %d: %s state not restored (%s); it starts from shifted seeds",

@@ -190,6 +190,43 @@ def test_worker_state_from_another_env_count_or_exploration_is_skipped_not_fatal
         w.close()
 
 
+def test_restarted_worker_skips_the_warmup_it_did_and_does_not_replay_its_streams():
+    """What the pool does after Ray re-ran a worker's constructor (``restore_after_restart``)."""
+    spec = WorkerSpec(env_id="Pendulum-v1", num_envs=2, base_seed=3, algo="ddpg",
+                      algo_config=DDPGConfig(actor_net=SMALL, critic_net=SMALL),
+                      exploration_config=ExplorationConfig(kind="gaussian", warmup_steps=20))
+    from algos.networks import build_deterministic_actor
+
+    _, _, low, high = env_spaces("Pendulum-v1", {})
+    weights = make_weights(build_deterministic_actor(3, low.astype(np.float32), high.astype(np.float32),
+                                                     SMALL), None)
+
+    def worker() -> RolloutWorker:
+        w = RolloutWorker(spec, 1)
+        w.set_weights(weights, 0)
+        return w
+
+    original = worker()
+    first = original.sample(30)[0]  # 30 calls: the 20-call warm-up is over
+    assert original.exploration.calls == 30
+    restarted = worker()  # Ray re-ran the constructor: the warm-up counter and generators start over
+    assert restarted.exploration.calls == 0
+    assert restarted.restore_after_restart(None, restart=1, steps_since_state=60) == {}
+    assert restarted.exploration.calls == 30  # 60 env steps of 2 envs: no second warm-up
+    again = restarted.sample(5)[0]
+    policy = np.clip(original.collector.policy.act(again.obs.reshape(-1, 3)).reshape(5, 2, 1), -2, 2)
+    assert np.abs(again.actions - policy).max() < 1.0  # Gaussian noise around the policy, not uniform warm-up
+    assert not np.allclose(again.obs[0], first.obs[0])  # new episodes from fresh streams, not the first ones
+    # a second restart gets other streams again; a state from the last checkpoint is applied first
+    state = original.get_state()
+    other = worker()
+    assert other.restore_after_restart(state, restart=2, steps_since_state=0) == {}
+    assert other.exploration.calls == 30
+    assert not np.allclose(other.sample(5)[0].obs[0], again.obs[0])
+    for w in (original, restarted, other):
+        w.close()
+
+
 def test_concat_batches_joins_env_axis():
     obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
     weights = random_weights(obs_dim, act_dim, 0)
