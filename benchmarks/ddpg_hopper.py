@@ -6,7 +6,8 @@ action noise (sigma 0.1 of the half box; Hopper's box is [-1, 1]), the same numb
 warm-up steps (= learning_starts) and the same update-to-data ratio (1 gradient step per env step). The one
 structural difference: SB3 takes its gradient step after every env step, ours after every chunk of
 ``--chunk`` env steps (``utd_ratio * chunk`` steps at once), which is how the asynchronous cluster learner
-consumes worker chunks.
+consumes worker chunks. ``--with-chunk1`` adds a third arm, ``ours_chunk1``: ours with a gradient step after
+every env step, like SB3, to tell that difference apart from the rest.
 
 Each (arm, seed) runs in its own process, pinned to one torch thread, side by side with the other arms so
 that every arm sees the same machine load. An arm stops at ``--steps`` env steps or at ``--time-limit``
@@ -243,12 +244,13 @@ def ascii_curve(results: list[dict], arms: list[str], metric: str = "return", wi
     vals = [np.mean(v) for t in table.values() for v in t.values()]
     lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
     hi = hi if hi > lo else lo + 1.0
-    legend = ", ".join(f"{c}={a}" for c, a in zip("ox", arms, strict=False))
+    marks = "oxv+"
+    legend = ", ".join(f"{c}={a}" for c, a in zip(marks, arms, strict=False))
     lines = ["```", f"{metric}: {lo:.1f} .. {hi:.1f}   ({legend}; * = both)"]
     steps = sorted({s for t in table.values() for s in t})
     for s in steps:
         row = [" "] * (width + 1)
-        for mark, a in zip("ox", arms, strict=False):
+        for mark, a in zip(marks, arms, strict=False):
             if s in table[a]:
                 pos = int(round((np.mean(table[a][s]) - lo) / (hi - lo) * width))
                 row[pos] = mark if row[pos] == " " else "*"
@@ -258,7 +260,7 @@ def ascii_curve(results: list[dict], arms: list[str], metric: str = "return", wi
 
 
 def write_report(results: list[dict], args, info: dict, started: str) -> Path:
-    arms = ["ours", "sb3"]
+    arms = [a for a in ("ours", "sb3", "ours_chunk1") if any(r["arm"] == a for r in results)]
     res = {a: [r for r in results if r["arm"] == a] for a in arms}
     lines = [
         "# DDPG on Hopper-v5: ours (algos.ddpg) vs Stable-Baselines3 DDPG",
@@ -273,7 +275,8 @@ def write_report(results: list[dict], args, info: dict, started: str) -> Path:
         f"- settings (both arms): net {tuple(args.net)} relu, batch {args.batch_size}, "
         f"buffer {args.buffer_size}, learning_starts {args.learning_starts} (uniform random warm-up), "
         f"UTD {args.utd}, gamma 0.99, tau 0.005, "
-        f"Adam 1e-3, Gaussian noise sigma 0.1; ours updates every {args.chunk} env steps, SB3 every step",
+        f"Adam 1e-3, Gaussian noise sigma 0.1; ours updates every {args.chunk} env steps, SB3 every step"
+        + (", ours_chunk1 every step" if "ours_chunk1" in arms else ""),
         f"- budget per arm: {args.steps} env steps or {args.time_limit:.0f} s; seeds {args.seeds}; "
         f"evaluation every {args.eval_every} steps, {args.eval_episodes} deterministic episodes",
         "",
@@ -296,13 +299,19 @@ def write_report(results: list[dict], args, info: dict, started: str) -> Path:
     sps = {a: np.mean([r["steps_per_s"] for r in res[a]]) for a in arms if res[a]}
     common = curves_table(results, arms)[2:]
     lines += ["", "## Ratios (ours / SB3, same run, same machine)", ""]
-    if "ours" in sps and "sb3" in sps:
-        ratio = sps["ours"] / sps["sb3"]
-        lines.append(f"- env steps per second: {sps['ours']:.1f} / {sps['sb3']:.1f} = {ratio:.2f}")
+    for a in arms:
+        if a != "sb3" and a in sps and "sb3" in sps:
+            lines.append(f"- env steps per second, {a} / sb3: {sps[a]:.1f} / {sps['sb3']:.1f} = "
+                         f"{sps[a] / sps['sb3']:.2f}")
     if common:
-        last = common[-1].strip("|").split("|")
-        lines.append(f"- eval return at the last common step ({last[0].strip()}): ours {last[1].strip()}, "
-                     f"SB3 {last[2].strip()}")
+        last = [c.strip() for c in common[-1].strip("|").split("|")]
+        lines.append(f"- eval return at the last common step ({last[0]}): "
+                     + ", ".join(f"{a} {v}" for a, v in zip(arms, last[1:], strict=True)))
+    lines += ["", "Mean eval return over the evaluations from 10000 steps on (mean over seeds):", ""]
+    for a in arms:
+        pts = [pt["return"] for r in res[a] for pt in r["curve"] if pt["step"] >= 10_000]
+        if pts:
+            lines.append(f"- {a}: {np.mean(pts):.1f} ({len(pts)} evaluations)")
     lines += [
         "",
         "Reading guide: Hopper benchmarks are usually run for 1M steps; on this shared 2-core machine the "
@@ -349,7 +358,10 @@ def spec_from_args(args, bench: str, arm: str, runner: str, seed: int, make_env,
 
 
 def main() -> None:
-    args = base_parser(__doc__.splitlines()[0]).parse_args()
+    parser = base_parser(__doc__.splitlines()[0])
+    parser.add_argument("--with-chunk1", action="store_true",
+                        help="add the arm ours_chunk1: ours with a gradient step after every env step")
+    args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     info = machine_info()
     started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
@@ -359,6 +371,10 @@ def main() -> None:
         for seed in args.seeds
         for arm in ("ours", "sb3")
     ]
+    if args.with_chunk1:
+        for seed in args.seeds:
+            spec = spec_from_args(args, "ddpg_hopper", "ours_chunk1", "ours", seed, make_hopper, noise)
+            specs.append(dict(spec, chunk=1))
     results = run_arms(specs)
     print(write_report(results, args, info, started))
 
