@@ -32,6 +32,7 @@ __all__ = [
     "TERMINAL_STATES",
     "JobResult",
     "build_runtime_env",
+    "job_excludes",
     "repo_root",
     "submit_entrypoint",
     "submit_train",
@@ -39,15 +40,13 @@ __all__ = [
     "wait_for_job",
 ]
 
+_EXCLUDED_DIRS = (".venv", "venv", ".git", "runs", "__pycache__", ".pytest_cache", ".ruff_cache")
 DEFAULT_EXCLUDES: tuple[str, ...] = (
-    ".venv/",
-    "venv/",
-    ".git/",
-    "runs/",
+    # the bare name makes Ray skip the whole folder; "name/" alone matches only the files inside it,
+    # which Ray then checks one by one (slow for a virtual environment)
+    *_EXCLUDED_DIRS,
+    *(f"{d}/" for d in _EXCLUDED_DIRS),
     "*.pt",
-    "__pycache__/",
-    ".pytest_cache/",
-    ".ruff_cache/",
     "*.egg-info/",
     "*.mp4",
 )
@@ -136,7 +135,16 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
     """
     from cluster.config import ConfigError, check_env, load_config
 
-    check_env(load_config(config_path, overrides))  # fail here, not after the upload
+    cfg = load_config(config_path, overrides)
+    check_env(cfg)  # fail here, not after the upload
+    checkpoint = cfg.transfer.checkpoint
+    if checkpoint is not None and not Path(checkpoint).is_absolute():
+        # the job resolves it inside the uploaded copy, which never holds runs/ or *.pt files
+        raise ConfigError(
+            f"transfer.checkpoint: {checkpoint!r} is a relative path, which the job would look for in its "
+            "uploaded copy of the working dir (run folders and *.pt files are not uploaded); give an "
+            "absolute path on storage the cluster's nodes see, e.g. --set transfer.checkpoint=/runs/<run>"
+        )
     root = Path(working_dir or repo_root()).resolve()
     config_abs = Path(config_path).resolve()
     try:
@@ -149,8 +157,27 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
         python = sys.executable
     entrypoint = train_entrypoint(relative.as_posix(), overrides, logdir, python)
     return submit_entrypoint(
-        address, entrypoint, root, metadata={"config": relative.as_posix()}, submission_id=submission_id
+        address, entrypoint, root, excludes=job_excludes(root, cfg.logging.logdir, logdir),
+        metadata={"config": relative.as_posix()}, submission_id=submission_id,
     )
+
+
+def job_excludes(root: str | Path, *logdirs: str | None) -> list[str]:
+    """:data:`DEFAULT_EXCLUDES` plus every given run folder root that lies inside ``root``.
+
+    Run folders under another name than ``runs/`` (``logging.logdir``, ``--logdir``) hold event files,
+    videos and configs that must not be uploaded with the code either.
+    """
+    root = Path(root).resolve()
+    excludes = list(DEFAULT_EXCLUDES)
+    for folder in dict.fromkeys(d for d in logdirs if d):
+        try:
+            inside = (root / folder).resolve().relative_to(root).as_posix()
+        except ValueError:
+            continue  # outside the working dir: not uploaded anyway
+        if inside not in (".", "") and inside not in _EXCLUDED_DIRS:
+            excludes += [f"/{inside}", f"/{inside}/"]
+    return excludes
 
 
 class JobResult(dict):

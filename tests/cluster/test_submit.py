@@ -21,6 +21,7 @@ from cluster.config import ConfigError  # noqa: E402
 from cluster.submit import (  # noqa: E402
     DEFAULT_EXCLUDES,
     build_runtime_env,
+    job_excludes,
     repo_root,
     submit_entrypoint,
     submit_train,
@@ -69,6 +70,23 @@ def test_submit_train_checks_the_config_before_any_upload(tmp_path):
         submit_train(outside, unreachable)
     with pytest.raises(ConfigError, match="train.total_steps: 0 is out of range"):
         submit_train(TINY, unreachable, overrides=["train.total_steps=0"])
+    # a relative transfer source would be looked for in the upload, which never holds runs/ or *.pt
+    with pytest.raises(ConfigError, match="transfer.checkpoint: 'runs/src' is a relative path"):
+        submit_train(TINY, unreachable, overrides=["transfer.checkpoint=runs/src"])
+
+
+def test_uploads_leave_out_whole_folders_and_other_run_folders(tmp_path):
+    from ray._private.runtime_env.packaging import _get_excludes  # the matcher Ray applies to the upload
+
+    for p in ("runs/a/events.out", ".venv/bin/python", "results/r1/events.out", "cluster/results/keep.py",
+              "cluster/x.py"):
+        (tmp_path / p).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / p).write_text("x")
+    excluded = _get_excludes(tmp_path, job_excludes(tmp_path, "results", "/elsewhere/runs", None))
+    for p in ("runs", ".venv", "runs/a/events.out", ".venv/bin/python", "results", "results/r1/events.out"):
+        assert excluded(tmp_path / p), p  # the folder itself, so Ray does not walk it
+    for p in ("cluster/results/keep.py", "cluster/x.py"):
+        assert not excluded(tmp_path / p), p
 
 
 def test_docker_manifests_are_consistent_and_their_entrypoint_is_valid():
