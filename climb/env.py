@@ -26,7 +26,9 @@ cfrc_ext (optional)    78      clipped external contact wrenches of the 13 non-w
 Termination (``terminated=True``): the torso geom touches anything; torso height above the
 local surface leaves ``healthy_height_range`` (Ant-v5's world-z rule would end every climb after
 0.25 m of altitude, so height is measured from the surface under the torso, with grooves and
-potholes filled in so that walking over a deep groove is not "too high"); non-finite physics
+potholes filled in so that walking over a deep groove is not "too high"; on a slope segment along
+the surface normal, i.e. the vertical height times cos(slope), so that an Ant standing normally on
+a 45 degree slope is as healthy as on flat ground); non-finite physics
 (``info["unstable"]``, see :meth:`ClimbAntEnv.step`); success (torso x passes the course end);
 optionally all four feet off the ground for more than ``max_airborne_steps`` steps (thesis 4.5).
 Time limits are the registration's ``max_episode_steps`` (truncation, never termination).
@@ -59,6 +61,8 @@ from climb.terrain import CompiledCourse, compile_course
 REWARD_MODES = ("climb", "forward", "sparse")
 _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
                  int(mujoco.mjtWarning.mjWARN_BADQVEL))
+#: Segment kinds whose surface is an inclined plane (spawn pitch, health check along its normal).
+_SLOPED_KINDS = ("slope", "grooved-slope", "potholes")
 #: Torso height above the local surface at spawn (the Ant-v5 model's initial 0.75 m).
 SPAWN_CLEARANCE = 0.75
 RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "start_x")
@@ -78,6 +82,12 @@ def _check_slope(v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not -90.0 < v < 90.0:
         raise ValueError(f"slope_deg={v!r} is outside the allowed range (-90, 90)")
     return float(v)
+
+
+def _check_start_x(x0: float, course: Course) -> None:
+    if not -2.0 <= x0 < course.length:
+        raise ValueError(f"start_x={x0!r} is outside the allowed range [-2.0, {course.length:.3f}) of course "
+                         f"{course.name!r}")
 
 
 def _check_friction(v: Any) -> float:
@@ -111,7 +121,8 @@ class EnvConfig:
     milestone_reward: float = 1.0
     """Sparse mode: reward per new milestone."""
     healthy_height_range: tuple[float, float] = (0.2, 1.0)
-    """Allowed torso height above the local terrain (m), thesis 4.4: (0.2, 1.0)."""
+    """Allowed torso height above the local terrain (m; along the surface normal on slopes), thesis 4.4:
+    (0.2, 1.0)."""
     terminate_when_unhealthy: bool = True
     """End the episode when the torso height leaves healthy_height_range."""
     terminate_on_torso_contact: bool = True
@@ -249,14 +260,17 @@ class ClimbAntEnv(gymnasium.Env):
 
     # ---------------------------------------------------------------------------------- course
     def _current_course(self) -> Course:
-        key = (self._base_course, self._slope_deg, self._friction)
+        return self._course_variant(self._base_course, self._slope_deg, self._friction)
+
+    def _course_variant(self, base: Course, slope_deg: float | None, friction: float | None) -> Course:
+        key = (base, slope_deg, friction)
         c = self._variants.get(key)
         if c is None:  # building a Course computes its height profile: do it once per level
-            c = self._base_course
-            if self._slope_deg is not None:
-                c = c.with_slope(self._slope_deg)
-            if self._friction is not None:
-                c = replace(c, friction=self._friction)
+            c = base
+            if slope_deg is not None:
+                c = c.with_slope(slope_deg)
+            if friction is not None:
+                c = replace(c, friction=friction)
             if len(self._variants) > 256:
                 self._variants.clear()
             self._variants[key] = c
@@ -280,6 +294,10 @@ class ClimbAntEnv(gymnasium.Env):
         self._cfrc_buf = np.empty_like(self.data.cfrc_ext)
         self._seg_x0 = np.array([course.segment_bounds(i)[0] for i in range(len(course.segments))])
         self._seg_slope = [course.segment_slope_deg(i) for i in range(len(course.segments))]
+        # cos of the surface angle under each segment: the health check measures the torso's height along
+        # the surface normal (a standing Ant is 0.75 m from a 45 degree slope but 1.06 m above it)
+        self._seg_cos = [math.cos(math.radians(seg.angle_deg)) if seg.kind in _SLOPED_KINDS else 1.0
+                         for seg in course.segments]
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -313,8 +331,10 @@ class ClimbAntEnv(gymnasium.Env):
             start_x = options["start_x"]
             if start_x is not None and (isinstance(start_x, bool) or not isinstance(start_x, (int, float))):
                 raise ValueError(f"start_x={start_x!r} must be a number in [-2, course length) or None")
+        course = self._course_variant(base, slope, friction)
+        _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
         self._base_course, self._slope_deg, self._friction, self._start_x = base, slope, friction, start_x
-        self._load_course(self._current_course())
+        self._load_course(course)
 
     def _episode_reset_state(self) -> None:
         self._max_height = -np.inf
@@ -332,10 +352,9 @@ class ClimbAntEnv(gymnasium.Env):
         self._apply_options(options)
         course = self.course
         x0 = course.spawn_x if self._start_x is None else float(self._start_x)
-        if not -2.0 <= x0 < course.length:
-            raise ValueError(f"start_x={x0!r} is outside the allowed range [-2.0, {course.length:.3f})")
+        _check_start_x(x0, course)
         seg = course.segments[course.segment_index(x0)]
-        sloped = seg.kind in ("slope", "grooved-slope", "potholes")
+        sloped = seg.kind in _SLOPED_KINDS
         a = math.radians(seg.angle_deg) if sloped else 0.0
         # Spawn as on flat ground but with the body pitched into the local slope (clearance measured
         # along the surface normal), so a passive Ant lands on its feet on any preset.
@@ -428,7 +447,8 @@ class ClimbAntEnv(gymnasium.Env):
 
         hs = self._heights(x)
         sfc = self._surface(x)
-        above = z - sfc
+        seg = int(self._seg_x0.searchsorted(x, side="right")) - 1
+        above = (z - sfc) * self._seg_cos[seg if seg > 0 else 0]  # along the surface normal
         healthy = self._hrange[0] <= above <= self._hrange[1]
         torso_contact = False
         feet_contact = True

@@ -88,9 +88,21 @@ def _cmd_train(args: argparse.Namespace) -> int:
         # transfer.checkpoint: exists, same algorithm, same obs/action sizes, layer names exist. A resumed run
         # skips this: its own checkpoint holds the transferred weights, the source run may be gone.
         check_transfer(cfg)
+    if resume is not None and args.logdir is not None:
+        print(f"climb: note: --logdir is ignored with --resume (the run continues in {run_dir})",
+              file=sys.stderr)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
+    config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+    if config_file.is_file() and config_file.read_text() != text:
+        # a resume with other settings: keep the config the earlier part of the run used
+        stamp = _dt.datetime.fromtimestamp(config_file.stat().st_mtime, _dt.UTC).strftime("%Y%m%d-%H%M%S")
+        kept, n = run_dir / f"config.until-{stamp}.yaml", 1
+        while kept.exists():
+            n += 1
+            kept = run_dir / f"config.until-{stamp}-{n}.yaml"
+        config_file.replace(kept)
+    config_file.write_text(text)
 
     from cluster.driver import train
 

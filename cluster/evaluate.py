@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,15 @@ def _episode_metrics(info: dict, env) -> tuple[float, float]:
             pass
     distance = float(info.get("x_position", float("nan")))
     return height, distance
+
+
+def course_options(course: str) -> dict[str, Any]:
+    """Reset options that put a climb env on preset ``course`` as it is (``climb eval --course``).
+
+    Reset options stay in force and overlay the env's constructor arguments, so the run's ``slope_deg``,
+    ``friction`` or ``start_x`` (from ``env.kwargs`` or its curriculum level) are cleared explicitly.
+    """
+    return {"course": course, "slope_deg": None, "friction": None, "start_x": None}
 
 
 def run_episodes(cfg, policy, episodes: int, seed: int, reset_options: dict | None = None,
@@ -180,8 +190,9 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     curriculum = make_curriculum(cfg.curriculum.kind, cfg.curriculum.options, cfg.curriculum.params)
     try:
         curriculum.load_state_dict(state["curriculum"])
-    except (KeyError, ValueError):
-        pass
+    except (KeyError, ValueError) as err:
+        warnings.warn(f"the checkpoint's curriculum state does not load ({err}); evaluating at the config's "
+                      "starting level", stacklevel=2)
     options.update(curriculum.level_for(0))
     if course is not None:
         if not cfg.env.id.startswith("climb/"):
@@ -190,7 +201,7 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
 
         if course not in PRESETS:
             raise ValueError(f"course: {course!r} is not one of {', '.join(sorted(PRESETS))}")
-        options = {"course": course}
+        options = course_options(course)
     per_episode, frames = run_episodes(cfg, policy, episodes, seed, options, render=video is not None)
     video_path = None
     if video is not None and frames is not None:

@@ -206,6 +206,30 @@ def test_level_change_through_reset_options():
             env.reset(options=bad)
 
 
+def test_a_bad_start_x_is_refused_without_sticking():
+    env = gymnasium.make("climb/AntSlope-v0", course="slope-18")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="start_x=100.0 is outside the allowed range"):
+        env.reset(options={"start_x": 100.0})
+    env.reset(seed=0)  # the env kept its previous level
+    env.reset(seed=0, options={"start_x": 11.5})
+    with pytest.raises(ValueError, match="course 'steps-small'"):  # 11.5 m is past the end (11 m) of this one
+        env.reset(options={"course": "steps-small"})
+    assert env.unwrapped.course.name == "slope-18"
+
+
+@pytest.mark.parametrize("course", ["slope-36", "slope-45", "grooved-45"])
+def test_standing_on_a_steep_slope_is_healthy(course):
+    """Torso height is checked along the surface normal: 0.75 m from a 45 degree slope is 1.06 m above it."""
+    env = gymnasium.make("climb/AntSlope-v0", course=course)
+    u = env.unwrapped
+    x = u.course.segment_bounds(1)[0] + 2.0
+    for seed in range(5):
+        env.reset(seed=seed, options={"start_x": x})
+        _, _, terminated, _, info = env.step(np.zeros(8))
+        assert not terminated, (course, seed, info["height_above_terrain"])
+
+
 def test_same_seed_same_trajectory():
     def rollout(seed):
         env = gymnasium.make("climb/AntGroovedSlope-v0")

@@ -124,6 +124,10 @@ def test_trpo_end_to_end_events_checkpoint_resume(ray_session, tmp_path):
     assert state["learner"]["algo"]["iterations"] == 5  # the learner continued, not restarted
     steps = [s for s, _ in event_scalars(run_dir)[tags.ENV_STEPS_PER_SEC]]
     assert steps == [256, 512, 768, 1024, 1280]
+    # config.yaml is what the run uses now; the one the first part ran with is kept beside it
+    (kept,) = run_dir.glob("config.until-*.yaml")
+    assert yaml.safe_load(kept.read_text())["train"]["total_steps"] == 768
+    assert yaml.safe_load((run_dir / "config.yaml").read_text())["train"]["total_steps"] == 1280
     # a resume with another env count cannot restore the env generators: it warns and goes on
     assert main(["train", str(cfg), "--resume", str(run_dir), "--no-progress",
                  "--set", "train.total_steps=1536", "--set", "workers.envs_per_worker=2"]) == 0
@@ -212,6 +216,20 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
     assert frames.shape[-1] == 3 and frames.std() > 1.0  # not a blank image
     with pytest.raises(ValueError, match="course"):
         evaluate(run_dir, episodes=1, course="no-such-course")
+
+
+def test_eval_course_override_is_the_preset_as_it_is():
+    """``climb eval --course slope-27`` of a run trained with env.kwargs.slope_deg 9 evaluates 27 degrees."""
+    from climb.env import ClimbAntEnv
+    from cluster.evaluate import course_options
+
+    env = ClimbAntEnv(course="slope-18", slope_deg=9.0, friction=0.8)
+    env.reset(seed=0, options={"start_x": 1.0})
+    env.reset(seed=0, options=course_options("slope-27"))
+    assert env.course.name == "slope-27" and env.course.segments[1].angle_deg == 27.0
+    assert env.course.friction == ClimbAntEnv(course="slope-27").course.friction
+    assert env.data.qpos[0] == pytest.approx(env.course.spawn_x, abs=0.11)
+    env.close()
 
 
 def _read_mp4(path: Path) -> np.ndarray:
