@@ -328,3 +328,60 @@ def test_ddpg_learns_pendulum():
             done = term or trunc
         returns.append(ret)
     assert np.mean(returns) > -400, returns
+
+
+# --- reference check against Stable-Baselines3
+def test_gradient_steps_match_stable_baselines3_on_the_same_minibatches():
+    """Same initial weights, same minibatches: our critic/actor/target updates equal SB3 DDPG's ``train()``.
+
+    Hopper's action box is [-1, 1], where SB3's scaled actions and ours coincide (on another box SB3's
+    critic sees actions scaled to [-1, 1], ours the env's own). Over hundreds of steps the two drift apart
+    by float rounding that Adam amplifies where gradients vanish (a saturated tanh); 20 steps stay within it.
+    """
+    from stable_baselines3 import DDPG as SB3DDPG
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+    env = gym.make("Hopper-v5")
+    sb3 = SB3DDPG("MlpPolicy", env, learning_rate=1e-3, batch_size=32, tau=0.005, gamma=0.99,
+                  policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu", learning_starts=0)
+    net = NetConfig(hidden_sizes=(16, 16), activation="relu", orthogonal_init=False)
+    ours = DDPG(11, 3, env.action_space.low, env.action_space.high,
+                DDPGConfig(actor_net=net, critic_net=net, batch_size=32, learning_starts=0), seed=0)
+
+    def linears(m: nn.Module) -> list[nn.Linear]:
+        return [layer for layer in m.modules() if isinstance(layer, nn.Linear)]
+
+    def pairs():
+        return ((ours.actor, sb3.actor), (ours.critic, sb3.critic), (ours.actor_target, sb3.actor_target),
+                (ours.critic_target, sb3.critic_target))
+
+    for mine, theirs in pairs()[:2]:
+        for a, b in zip(linears(mine), linears(theirs), strict=True):
+            with torch.no_grad():
+                a.weight.copy_(b.weight)
+                a.bias.copy_(b.bias)
+    ours._build_targets_and_optimizers()  # targets copied from the online nets (as SB3's), fresh Adam moments
+    rng = np.random.default_rng(0)
+    batches = [
+        {"obs": rng.normal(size=(32, 11)), "actions": rng.uniform(-1, 1, size=(32, 3)),
+         "rewards": 0.1 * rng.normal(size=32), "next_obs": rng.normal(size=(32, 11)),
+         "terminated": (rng.random(32) < 0.1).astype(np.float64)}
+        for _ in range(20)
+    ]
+
+    def t(x) -> torch.Tensor:
+        return torch.as_tensor(x, dtype=torch.float32)
+
+    sb3_batches = iter(batches)
+    sb3.replay_buffer.sample = lambda batch_size, env=None: (lambda d: ReplayBufferSamples(
+        t(d["obs"]), t(d["actions"]), t(d["next_obs"]), t(d["terminated"])[:, None],
+        t(d["rewards"])[:, None]))(next(sb3_batches))
+    sb3._setup_learn(total_timesteps=1)
+    sb3.train(gradient_steps=len(batches), batch_size=32)
+    our_batches = iter(batches)
+    ours._sample = lambda: ({k: t(v) for k, v in next(our_batches).items()}, 32)
+    for _ in batches:
+        ours._gradient_step()
+    for mine, theirs in pairs():
+        for a, b in zip(linears(mine), linears(theirs), strict=True):
+            assert torch.allclose(a.weight, b.weight, atol=1e-6) and torch.allclose(a.bias, b.bias, atol=1e-6)
