@@ -319,7 +319,7 @@ def write_report(results: list[dict], args, info: dict, started: str) -> Path:
         "final performance. DDPG evaluation returns jump by hundreds between neighbouring evaluations, so "
         "with one or two seeds only a large, persistent difference between arms means anything.",
     ]
-    path = RESULTS / "ddpg_hopper.md"
+    path = Path(args.out) if args.out else RESULTS / "ddpg_hopper.md"
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -361,6 +361,7 @@ def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
     parser.add_argument("--with-chunk1", action="store_true",
                         help="add the arm ours_chunk1: ours with a gradient step after every env step")
+    parser.add_argument("--out", default=None, help="report file (default benchmarks/results/ddpg_hopper.md)")
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     info = machine_info()
