@@ -170,11 +170,8 @@ class Collector:
             got = len(envs) if isinstance(envs, list | tuple) else envs
             raise ValueError(f"rng state has env states for {got} envs, this collector has {self.num_envs}")
         for i, st in enumerate(envs):
-            if st is None:
-                continue
-            self.envs[i].unwrapped.np_random = _generator(st)
-            self._first_reset[i] = False
-            self._needs_reset[i] = True
+            if st is not None:
+                self._continue_env(i, _generator(st))
         if state.get("policy") is not None and getattr(self.policy, "rng", None) is not None:
             self.policy.rng = _generator(state["policy"])
 
@@ -185,12 +182,16 @@ class Collector:
         seed (which would replay the run's first episodes).
         """
         children = seed.spawn(self.num_envs + 1)
-        for i, env in enumerate(self.envs):
-            env.unwrapped.np_random = np.random.default_rng(children[i])
-            self._first_reset[i] = False
-            self._needs_reset[i] = True
+        for i in range(self.num_envs):
+            self._continue_env(i, np.random.default_rng(children[i]))
         if getattr(self.policy, "rng", None) is not None:
             self.policy.rng = np.random.default_rng(children[-1])
+
+    def _continue_env(self, i: int, rng: np.random.Generator) -> None:
+        """Env i draws from ``rng`` from now on and starts a new episode, without its first-reset seed."""
+        self.envs[i].unwrapped.np_random = rng
+        self._first_reset[i] = False
+        self._needs_reset[i] = True
 
     def close(self) -> None:
         for env in self.envs:

@@ -48,6 +48,7 @@ from algos.storage import ReplayBuffer, TransitionBatch
 from algos.transfer import (
     check_io_sizes,
     find_algo_state,
+    fix_normalizer,
     frozen_parameter_names,
     input_size,
     is_residual_state,
@@ -457,8 +458,7 @@ class DDPG:
         for p in self.modules.parameters():
             p.requires_grad_(True)
         self.frozen = freeze_layers(self.modules, names) if names else []
-        if self.obs_norm is not None:
-            self.obs_norm.frozen = bool(self.frozen) if freeze_normalizer is None else bool(freeze_normalizer)
+        fix_normalizer(self.obs_norm, self.frozen, freeze_normalizer)
         self._build_targets_and_optimizers()
         return list(self.frozen)
 

@@ -134,6 +134,16 @@ def freeze(module: nn.Module, names: Iterable[str]) -> list[str]:
     return sorted(frozen)
 
 
+def fix_normalizer(norm: Any, frozen: Iterable[str], requested: bool | None) -> None:
+    """Set ``norm.frozen`` after a transfer: ``requested``, or (None) whether any parameter is frozen.
+
+    A frozen layer keeps computing the same features of an observation only if its inputs stay
+    normalized with the statistics it was trained with. ``norm`` may be None (no normalizer).
+    """
+    if norm is not None:
+        norm.frozen = bool(list(frozen)) if requested is None else bool(requested)
+
+
 def frozen_parameter_names(module: nn.Module) -> list[str]:
     """Names of parameters with ``requires_grad == False``."""
     return [n for n, p in module.named_parameters() if not p.requires_grad]

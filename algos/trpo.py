@@ -421,9 +421,7 @@ class TRPO:
             self._make_residual()
         names = list(freeze) if freeze is not None else (["pi.net.trunk"] if residual else [])
         self._frozen = sorted(set(self._frozen) | set(transfer.freeze(self.modules, names)))
-        if self.obs_norm is not None:
-            fix = bool(self._frozen) if freeze_normalizer is None else bool(freeze_normalizer)
-            self.obs_norm.frozen = fix
+        transfer.fix_normalizer(self.obs_norm, self._frozen, freeze_normalizer)
         self._build_optimizer()
         return list(self._frozen)
 

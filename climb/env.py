@@ -406,14 +406,19 @@ class ClimbAntEnv(gymnasium.Env):
             parts.append(np.clip(self.data.cfrc_ext[1:], lo, hi).ravel())
         return np.concatenate(parts)
 
+    def _segment(self, x: float) -> int:
+        """Index of the course segment under x (0 before the course starts)."""
+        seg = int(self._seg_x0.searchsorted(x, side="right")) - 1
+        return 0 if seg < 0 else seg
+
     def _info_base(self, x: float, z: float, terrain: float | None = None,
-                   surface: float | None = None) -> dict[str, Any]:
+                   surface: float | None = None, seg: int | None = None) -> dict[str, Any]:
         if terrain is None:
             terrain = float(self._height(x))
         if surface is None:
             surface = self._surface(x)
-        seg = int(self._seg_x0.searchsorted(x, side="right")) - 1
-        seg = 0 if seg < 0 else seg
+        if seg is None:
+            seg = self._segment(x)
         return {"x_position": x, "x_progress": x - self._x_start, "height": z, "terrain_height": terrain,
                 "surface_height": surface, "height_above_terrain": z - surface,
                 "max_height": self._max_height,
@@ -447,8 +452,8 @@ class ClimbAntEnv(gymnasium.Env):
 
         hs = self._heights(x)
         sfc = self._surface(x)
-        seg = int(self._seg_x0.searchsorted(x, side="right")) - 1
-        above = (z - sfc) * self._seg_cos[seg if seg > 0 else 0]  # along the surface normal
+        seg = self._segment(x)
+        above = (z - sfc) * self._seg_cos[seg]  # along the surface normal
         healthy = self._hrange[0] <= above <= self._hrange[1]
         torso_contact = False
         feet_contact = True
@@ -491,7 +496,7 @@ class ClimbAntEnv(gymnasium.Env):
                           or (torso_contact and cfg.terminate_on_torso_contact)
                           or (not healthy and cfg.terminate_when_unhealthy)
                           or (cfg.max_airborne_steps and self._airborne > cfg.max_airborne_steps))
-        info = self._info_base(x, z, float(hs[0]), sfc)
+        info = self._info_base(x, z, float(hs[0]), sfc, seg)
         info.update(terms)
         info["success"] = bool(success)
         info["unstable"] = False

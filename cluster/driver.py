@@ -558,7 +558,9 @@ class _Run:
 
         It runs in a background thread of the driver (the driver itself mostly waits on Ray), so training
         goes on; its ``eval/*`` scalars are written at the env step where it started, once it has finished.
+        Called every iteration, it also writes whatever the background thread has finished since.
         """
+        self.poll_background()
         every = self.cfg.logging.eval_every
         if every and self.counters.iteration % every == 0:
             from cluster.evaluate import evaluate_weights
@@ -570,7 +572,6 @@ class _Run:
         """Run ``fn`` in the driver's one background thread; :meth:`poll_background` logs its result."""
         from concurrent.futures import ThreadPoolExecutor
 
-        self.poll_background()
         if self._background_pool is None:
             self._background_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
         future = self._background_pool.submit(fn, *args, **kwargs)
