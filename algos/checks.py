@@ -20,9 +20,14 @@ def interval(low: float | None, high: float | None, low_open: bool = False, high
     """``"[1, 1024]"``, ``"(0, 1]"``, ``"[0, inf)"``: the allowed range as it appears in messages."""
     left = "(" if low_open or low is None else "["
     right = ")" if high_open or high is None else "]"
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
+    lo = "-inf" if low is None else _number(low)
+    hi = "inf" if high is None else _number(high)
     return f"{left}{lo}, {hi}{right}"
+
+
+def _number(x: float) -> str:
+    """Ints as they are (``2147483647``), floats short (``0.001``, ``1e+06``)."""
+    return str(x) if isinstance(x, int) else f"{x:g}"
 
 
 def check_range(name: str, value: Any, low: float | None = None, high: float | None = None, *,

@@ -225,77 +225,69 @@ class Collector:
         """
         if isinstance(num_steps, bool) or not isinstance(num_steps, int | np.integer) or num_steps < 1:
             raise ValueError(f"num_steps={num_steps!r} must be an integer >= 1")
-        t_max, n, d, a = int(num_steps), self.num_envs, self.obs_dim, self.act_dim
-        obs_buf = np.zeros((t_max, n, d), np.float32)
-        next_buf = np.zeros((t_max, n, d), np.float32)
-        act_buf = np.zeros((t_max, n, a), np.float32)
-        raw_buf = np.zeros((t_max, n, a), np.float32)
-        rew_buf = np.zeros((t_max, n), np.float32)
-        term_buf = np.zeros((t_max, n), np.bool_)
-        trunc_buf = np.zeros((t_max, n), np.bool_)
-        expl_buf = np.zeros((t_max, n), np.bool_)
+        batch = TransitionBatch.zeros(int(num_steps), self.num_envs, self.obs_dim, self.act_dim)
         finished: list[dict] = []
         has_sample = hasattr(self.policy, "sample")
-
-        for t in range(t_max):
-            for i in range(n):
+        for t in range(batch.num_steps):
+            for i in range(self.num_envs):
                 if self._needs_reset[i]:
                     self._reset_env(i)
             obs = self._obs.copy()
-            if has_sample:
-                executed, raw = self.policy.sample(obs, deterministic)
-            else:
-                executed = self.policy.act(obs, deterministic)
-                raw = executed
-            executed = np.asarray(executed, np.float32).reshape(n, a)
-            if self.exploration is not None and not deterministic:
-                executed = np.asarray(self.exploration.action(executed, obs), np.float32).reshape(n, a)
-                expl_buf[t] = np.asarray(self.exploration.exploring, np.bool_)
-            executed = np.clip(executed, self.action_low, self.action_high)
-            obs_buf[t], act_buf[t], raw_buf[t] = obs, executed, np.asarray(raw, np.float32).reshape(n, a)
-
+            executed = self._act(t, obs, batch, has_sample, deterministic)
             for i, env in enumerate(self.envs):
-                unstable = False
-                try:
-                    nxt, r, term, trunc, info = env.step(executed[i])
-                    nxt = np.asarray(nxt, np.float32).reshape(-1)
-                    r = float(r)
-                except self.unstable_exceptions:
-                    nxt, r, term, trunc, info = obs[i], 0.0, True, False, {}
-                    unstable = True
-                if not (np.isfinite(r) and np.all(np.isfinite(nxt))):
-                    nxt, r, term, unstable = obs[i], 0.0, True, True
-                if info.get("unstable", False):
-                    unstable = True
-                next_buf[t, i], rew_buf[t, i] = nxt, r
-                term_buf[t, i], trunc_buf[t, i] = bool(term), bool(trunc)
-                self._obs[i] = nxt
-                ep = self._ep[i]
-                ep["return"] += r
-                ep["length"] += 1
-                ep["exploratory_steps"] += int(expl_buf[t, i])
-                for k, v in info.items():
-                    if k.startswith("reward_") and _is_number(v):
-                        ep[k + "_sum"] = ep.get(k + "_sum", 0.0) + float(v)
-                if term or trunc or unstable:
-                    term_buf[t, i] = bool(term) or unstable
-                    finished.append(self._episode_stats(i, info, bool(term_buf[t, i]), bool(trunc), unstable))
-                    if unstable:
-                        self.unstable_resets += 1
-                    self._needs_reset[i] = True
-            self.total_steps += n
-
-        batch = TransitionBatch(
-            obs=obs_buf,
-            actions=act_buf,
-            rewards=rew_buf,
-            next_obs=next_buf,
-            terminated=term_buf,
-            truncated=trunc_buf,
-            exploratory=expl_buf,
-            raw_actions=raw_buf,
-        )
+                self._step_env(t, i, env, executed[i], obs[i], batch, finished)
+            self.total_steps += self.num_envs
         return batch, finished
+
+    def _act(self, t: int, obs: np.ndarray, batch: TransitionBatch, has_sample: bool,
+             deterministic: bool) -> np.ndarray:
+        """Policy (and exploration) actions for step ``t``, recorded in ``batch``; the executed (N, A)."""
+        n, a = self.num_envs, self.act_dim
+        if has_sample:
+            executed, raw = self.policy.sample(obs, deterministic)
+        else:
+            executed = self.policy.act(obs, deterministic)
+            raw = executed
+        executed = np.asarray(executed, np.float32).reshape(n, a)
+        if self.exploration is not None and not deterministic:
+            executed = np.asarray(self.exploration.action(executed, obs), np.float32).reshape(n, a)
+            batch.exploratory[t] = np.asarray(self.exploration.exploring, np.bool_)
+        executed = np.clip(executed, self.action_low, self.action_high)
+        batch.obs[t], batch.actions[t] = obs, executed
+        batch.raw_actions[t] = np.asarray(raw, np.float32).reshape(n, a)
+        return executed
+
+    def _step_env(self, t: int, i: int, env: gym.Env, action: np.ndarray, obs: np.ndarray,
+                  batch: TransitionBatch, finished: list[dict]) -> None:
+        """Step env ``i`` once, record the transition at ``(t, i)`` and close its episode if it ended."""
+        unstable = False
+        try:
+            nxt, r, term, trunc, info = env.step(action)
+            nxt = np.asarray(nxt, np.float32).reshape(-1)
+            r = float(r)
+        except self.unstable_exceptions:
+            nxt, r, term, trunc, info = obs, 0.0, True, False, {}
+            unstable = True
+        if not (np.isfinite(r) and np.all(np.isfinite(nxt))):
+            nxt, r, term, unstable = obs, 0.0, True, True
+        if info.get("unstable", False):
+            unstable = True
+        batch.next_obs[t, i], batch.rewards[t, i] = nxt, r
+        batch.terminated[t, i], batch.truncated[t, i] = bool(term), bool(trunc)
+        self._obs[i] = nxt
+        ep = self._ep[i]
+        ep["return"] += r
+        ep["length"] += 1
+        ep["exploratory_steps"] += int(batch.exploratory[t, i])
+        for k, v in info.items():
+            if k.startswith("reward_") and _is_number(v):
+                ep[k + "_sum"] = ep.get(k + "_sum", 0.0) + float(v)
+        if term or trunc or unstable:
+            batch.terminated[t, i] = bool(term) or unstable
+            finished.append(self._episode_stats(i, info, bool(batch.terminated[t, i]), bool(trunc), unstable))
+            if unstable:
+                self.unstable_resets += 1
+            self._needs_reset[i] = True
 
     def _episode_stats(self, i: int, info: dict, terminated: bool, truncated: bool, unstable: bool) -> dict:
         ep = self._ep[i]

@@ -1,76 +1,40 @@
 """Frozen, validated configuration dataclasses for the learning algorithms.
 
 Every field carries a docstring (the string literal right under it) so that the YAML loader in
-``cluster.config`` and a reader of this file see the same documentation. Field types are kept
-simple (int, float, bool, str, tuple[int, ...], nested dataclass, Optional of those) because the
-loader builds these classes generically through :func:`dataclasses.fields`.
+``cluster`` and a reader of this file see the same documentation. Field types are kept simple (int,
+float, bool, str, tuple[int, ...], nested dataclass, Optional of those) because the loader builds
+these classes generically through :func:`dataclasses.fields`.
 
-Invalid values raise :class:`ValueError` in ``__post_init__`` naming the field, the value and the
-allowed range.
+Invalid values raise :class:`ValueError` in ``__post_init__`` through the helpers of
+:mod:`algos.checks`; the message starts with the field name, ``"max_kl: 0.0 is outside (0, 1]"``,
+and the loader puts the section path in front.
 
-Sections in this file:
-    NetConfig, TRPOConfig  (owner: ALGO-CORE)
-    DDPGConfig, ExplorationConfig  (owner: ALGO-OFF, appended below)
+Sections in this file: NetConfig, TRPOConfig, DDPGConfig, and ExplorationConfig with one nested
+config per exploration kind (GaussianNoiseConfig, OUNoiseConfig, PolyRLConfig).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from algos.checks import check_bool, check_choice, check_int, check_range
 
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu")
 
 
-# --------------------------------------------------------------------------------------------
-# validation helpers (shared by every config class in this file)
-# --------------------------------------------------------------------------------------------
-
-
-def check_range(
-    name: str,
-    value: float,
-    low: float | None = None,
-    high: float | None = None,
-    *,
-    low_inclusive: bool = True,
-    high_inclusive: bool = True,
-) -> None:
-    """Raise ValueError naming ``name``, ``value`` and the allowed range when out of range.
-
-    NaN is always rejected. Bools are rejected for numeric fields (``True`` is an int in Python,
-    and a YAML typo such as ``gamma: yes`` should not silently become 1.0).
-    """
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{name}={value!r} must be a number")
-    lo_b = "[" if low_inclusive else "("
-    hi_b = "]" if high_inclusive else ")"
-    rng = f"{lo_b}{'-inf' if low is None else low}, {'inf' if high is None else high}{hi_b}"
-    if math.isnan(value):
-        raise ValueError(f"{name}={value!r} is NaN; allowed range {rng}")
-    ok = True
-    if low is not None:
-        ok &= value >= low if low_inclusive else value > low
-    if high is not None:
-        ok &= value <= high if high_inclusive else value < high
-    if not ok:
-        raise ValueError(f"{name}={value!r} is outside the allowed range {rng}")
-
-
-def check_int(name: str, value: int, low: int | None = None, high: int | None = None) -> None:
-    """Like :func:`check_range` but the value must be an int (not a bool, not a float)."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"{name}={value!r} must be an integer")
-    check_range(name, value, low, high)
-
-
-def check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
-    """Raise ValueError naming the field when ``value`` is not one of ``choices``."""
-    if value not in choices:
-        raise ValueError(f"{name}={value!r} is not one of the allowed values {choices}")
+def _nested(name: str, value: Any, cls: type) -> Any:
+    """A nested config given as a mapping (YAML) becomes ``cls``; anything else must already be one."""
+    if isinstance(value, dict):
+        return cls(**value)
+    if not isinstance(value, cls):
+        raise ValueError(f"{name}: {value!r} is not a {cls.__name__}")
+    return value
 
 
 # --------------------------------------------------------------------------------------------
-# ALGO-CORE configs
+# networks and TRPO
 # --------------------------------------------------------------------------------------------
 
 
@@ -95,12 +59,11 @@ class NetConfig:
             object.__setattr__(self, "hidden_sizes", tuple(hs))
             hs = self.hidden_sizes
         if not isinstance(hs, tuple) or len(hs) == 0:
-            raise ValueError(f"hidden_sizes={hs!r} must be a non-empty tuple of ints in [1, 4096]")
+            raise ValueError(f"hidden_sizes: {hs!r} is not a non-empty list of ints in [1, 4096]")
         for i, h in enumerate(hs):
             check_int(f"hidden_sizes[{i}]", h, 1, 4096)
         check_choice("activation", self.activation, ACTIVATIONS)
-        if not isinstance(self.orthogonal_init, bool):
-            raise ValueError(f"orthogonal_init={self.orthogonal_init!r} must be a bool")
+        check_bool("orthogonal_init", self.orthogonal_init)
 
 
 @dataclass(frozen=True)
@@ -177,14 +140,10 @@ class TRPOConfig:
 
     def __post_init__(self) -> None:
         for name in ("policy_net", "value_net"):
-            v = getattr(self, name)
-            if isinstance(v, dict):
-                object.__setattr__(self, name, NetConfig(**v))
-            elif not isinstance(v, NetConfig):
-                raise ValueError(f"{name}={v!r} must be a NetConfig")
+            object.__setattr__(self, name, _nested(name, getattr(self, name), NetConfig))
         check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
-        check_range("max_kl", self.max_kl, 0.0, 1.0, low_inclusive=False)
+        check_range("max_kl", self.max_kl, 0.0, 1.0, low_open=True)
         check_range("damping", self.damping, 0.0, 10.0)
         check_int("cg_iters", self.cg_iters, 1, 100)
         check_range("cg_residual_tol", self.cg_residual_tol, 0.0, 1.0)
@@ -194,22 +153,21 @@ class TRPOConfig:
             self.line_search_backtrack,
             0.0,
             1.0,
-            low_inclusive=False,
-            high_inclusive=False,
+            low_open=True,
+            high_open=True,
         )
         check_range("init_log_std", self.init_log_std, -5.0, 2.0)
-        check_range("obs_clip", self.obs_clip, 0.0, 1e6, low_inclusive=False)
-        check_range("value_lr", self.value_lr, 0.0, 1.0, low_inclusive=False)
+        check_range("obs_clip", self.obs_clip, 0.0, 1e6, low_open=True)
+        check_range("value_lr", self.value_lr, 0.0, 1.0, low_open=True)
         check_int("value_epochs", self.value_epochs, 1, 1000)
         check_int("value_minibatch_size", self.value_minibatch_size, 1, 10_000_000)
         check_range("value_max_grad_norm", self.value_max_grad_norm, 0.0, 1e6)
         for name in ("normalize_advantages", "normalize_observations", "normalize_values"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name}={getattr(self, name)!r} must be a bool")
+            check_bool(name, getattr(self, name))
 
 
 # --------------------------------------------------------------------------------------------
-# ALGO-OFF configs (DDPGConfig, ExplorationConfig) are appended below this line.
+# DDPG
 # --------------------------------------------------------------------------------------------
 
 
@@ -291,139 +249,208 @@ class DDPGConfig:
 
     def __post_init__(self) -> None:
         for name in ("actor_net", "critic_net"):
-            v = getattr(self, name)
-            if isinstance(v, dict):
-                object.__setattr__(self, name, NetConfig(**v))
-            elif not isinstance(v, NetConfig):
-                raise ValueError(f"{name}={v!r} must be a NetConfig")
+            object.__setattr__(self, name, _nested(name, getattr(self, name), NetConfig))
         check_int("critic_action_layer", self.critic_action_layer, 0, len(self.critic_net.hidden_sizes) - 1)
         check_range("gamma", self.gamma, 0.0, 1.0)
-        check_range("tau", self.tau, 0.0, 1.0, low_inclusive=False)
-        check_range("actor_lr", self.actor_lr, 0.0, 1.0, low_inclusive=False)
-        check_range("critic_lr", self.critic_lr, 0.0, 1.0, low_inclusive=False)
+        check_range("tau", self.tau, 0.0, 1.0, low_open=True)
+        check_range("actor_lr", self.actor_lr, 0.0, 1.0, low_open=True)
+        check_range("critic_lr", self.critic_lr, 0.0, 1.0, low_open=True)
         check_range("critic_weight_decay", self.critic_weight_decay, 0.0, 1.0)
         check_int("batch_size", self.batch_size, 1, 1_000_000)
         check_int("buffer_size", self.buffer_size, 1, 100_000_000)
         check_int("learning_starts", self.learning_starts, 0, 100_000_000)
-        check_range("utd_ratio", self.utd_ratio, 0.0, 1000.0, low_inclusive=False)
+        check_range("utd_ratio", self.utd_ratio, 0.0, 1000.0, low_open=True)
         check_int("policy_delay", self.policy_delay, 1, 100)
         check_range("max_grad_norm", self.max_grad_norm, 0.0, 1e6)
-        check_range("obs_clip", self.obs_clip, 0.0, 1e6, low_inclusive=False)
+        check_range("obs_clip", self.obs_clip, 0.0, 1e6, low_open=True)
         check_choice("exploration_buffer", self.exploration_buffer, ("shared", "separate"))
         check_range("exploration_batch_fraction", self.exploration_batch_fraction, 0.0, 1.0)
-        if not isinstance(self.normalize_observations, bool):
-            raise ValueError(f"normalize_observations={self.normalize_observations!r} must be a bool")
+        check_bool("normalize_observations", self.normalize_observations)
 
+
+# --------------------------------------------------------------------------------------------
+# exploration: one config per kind, nested in ExplorationConfig
+# --------------------------------------------------------------------------------------------
 
 EXPLORATION_KINDS = ("none", "gaussian", "ou", "polyrl")
+
+
+@dataclass(frozen=True)
+class GaussianNoiseConfig:
+    """Independent Gaussian action noise (:class:`algos.exploration.GaussianExploration`), in normalized
+    action units (the box mapped to [-1, 1]^A)."""
+
+    sigma: float = 0.1
+    """Std of the Gaussian action noise, in [0, 10]."""
+
+    def __post_init__(self) -> None:
+        check_range("sigma", self.sigma, 0.0, 10.0)
+
+
+@dataclass(frozen=True)
+class OUNoiseConfig:
+    """Ornstein-Uhlenbeck action noise (Lillicrap et al. 2016; :class:`algos.exploration.OUExploration`),
+    in normalized action units."""
+
+    theta: float = 0.15
+    """OU mean-reversion rate theta, in [0, 100]."""
+
+    sigma: float = 0.2
+    """OU diffusion sigma, in [0, 10]."""
+
+    dt: float = 0.01
+    """OU time step dt, in (0, 100], with theta * dt <= 1 (0.01: OpenAI baselines' and SB3's default)."""
+
+    def __post_init__(self) -> None:
+        check_range("theta", self.theta, 0.0, 100.0)
+        check_range("sigma", self.sigma, 0.0, 10.0)
+        check_range("dt", self.dt, 0.0, 100.0, low_open=True)
+        if self.theta * self.dt > 1.0:
+            raise ValueError(
+                f"dt: theta * dt = {self.theta:g} * {self.dt:g} = {self.theta * self.dt:g} must be <= 1 "
+                "(a larger Euler step over-corrects and, past 2, the noise grows without bound)"
+            )
+
+
+@dataclass(frozen=True)
+class PolyRLConfig:
+    """PolyRL's persistent action chains (Amin et al., ICML 2021; :class:`algos.polyrl.PolyRLExploration`),
+    in normalized action units."""
+
+    bond_length: float = 0.1
+    """Bond length b = |H_e|: size of one step of the action chain, in (0, 2]."""
+
+    persistence_length: float = 1.0
+    """Persistence length L_p (same units as b); theta_bar = arccos(exp(-b / L_p)); in (0, 1e6]."""
+
+    sigma: float = 0.05
+    """Std (radians) of the bond angle theta ~ N(theta_bar, sigma), in [0, pi]."""
+
+    compensate_sigma: bool = False
+    """Choose theta_bar so that the realized E[cos theta] = cos(theta_bar) exp(-sigma^2/2) equals
+    exp(-b / L_p) exactly (False: the paper's theta_bar = arccos(exp(-b / L_p)))."""
+
+    epsilon: float = 0.9
+    """Exploration factor epsilon of the radius-of-gyration bounds (1: only reject trajectories more
+    compact than a random walk; small: demand the chain's full persistence), in (0, 1]."""
+
+    min_check_states: int = 10
+    """Visited states before the radius-of-gyration check starts, in [3, 1e6]."""
+
+    on_exit: str = "policy"
+    """When the chain's next action leaves the box: hand over to the "policy" (the slides end the exploration
+    phase there), or "restart" a new chain at once (then the policy acts only after a radius-of-gyration
+    exit or ``max_chain_length``, and the restart_* fields have almost no effect)."""
+
+    start: str = "policy"
+    """First action A_0 of a chain: the current "policy" action or "uniform" in the box."""
+
+    start_prob: float = 1.0
+    """Probability that an episode starts with a chain, in [0, 1]."""
+
+    restart_prob: float = 0.05
+    """epsilon_0: probability per policy-controlled step of starting a new chain, in [0, 1]."""
+
+    restart_decay: float = 0.999
+    """epsilon_n = max(restart_min, restart_prob * restart_decay^n), n = episodes that env has finished
+    (0 during its first episode); (0, 1]."""
+
+    restart_min: float = 0.0
+    """Floor of epsilon_n, in [0, 1]."""
+
+    max_chain_length: int = 0
+    """Hand control back to the policy after this many bonds of a chain (its A_0 plus this many steps: L + 1
+    exploratory actions); 0 = no limit. In [0, 1e6]."""
+
+    def __post_init__(self) -> None:
+        check_range("bond_length", self.bond_length, 0.0, 2.0, low_open=True)
+        check_range("persistence_length", self.persistence_length, 0.0, 1e6, low_open=True)
+        check_range("sigma", self.sigma, 0.0, math.pi)
+        check_bool("compensate_sigma", self.compensate_sigma)
+        check_range("epsilon", self.epsilon, 0.0, 1.0, low_open=True)
+        check_int("min_check_states", self.min_check_states, 3, 1_000_000)
+        check_choice("on_exit", self.on_exit, ("restart", "policy"))
+        check_choice("start", self.start, ("policy", "uniform"))
+        check_range("start_prob", self.start_prob, 0.0, 1.0)
+        check_range("restart_prob", self.restart_prob, 0.0, 1.0)
+        check_range("restart_decay", self.restart_decay, 0.0, 1.0, low_open=True)
+        check_range("restart_min", self.restart_min, 0.0, 1.0)
+        check_int("max_chain_length", self.max_chain_length, 0, 1_000_000)
+        # Compensation solves cos(theta_bar) = exp(-b / L_p + sigma^2 / 2), which needs a cosine <= 1.
+        ratio = self.bond_length / self.persistence_length
+        if self.compensate_sigma and 0.5 * self.sigma**2 > ratio:
+            raise ValueError(
+                f"sigma: {self.sigma!r} is too large for compensate_sigma: need sigma^2 / 2 <= "
+                f"bond_length / persistence_length = {ratio:.4g}"
+            )
 
 
 @dataclass(frozen=True)
 class ExplorationConfig:
     """Exploration strategy of the rollout workers (:mod:`algos.exploration`).
 
-    ``kind`` picks the strategy; the fields prefixed with its name are its parameters (the others are
-    ignored). All magnitudes are in *normalized* action units, the box mapped to [-1, 1]^A.
+    ``kind`` picks the strategy, and the section of the same name holds its parameters; the other
+    sections have no effect (:meth:`unused_sections` names those set away from their defaults). All
+    magnitudes are in *normalized* action units, the box mapped to [-1, 1]^A. In YAML::
+
+        exploration: {kind: polyrl, warmup_steps: 0, polyrl: {bond_length: 0.2, restart_prob: 0.1}}
     """
 
     kind: str = "none"
     """One of "none", "gaussian", "ou" (Ornstein-Uhlenbeck, Lillicrap et al. 2016), "polyrl"
     (Amin et al., ICML 2021)."""
 
-    gaussian_sigma: float = 0.1
-    """Std of the Gaussian action noise, in [0, 10]."""
-
-    ou_theta: float = 0.15
-    """OU mean-reversion rate theta, in [0, 100]."""
-
-    ou_sigma: float = 0.2
-    """OU diffusion sigma, in [0, 10]."""
-
-    ou_dt: float = 0.01
-    """OU time step dt, in (0, 100], with ou_theta * ou_dt <= 1 (0.01: OpenAI baselines' and SB3's
-    default)."""
-
     warmup_steps: int = 0
     """Per worker, the first this many steps (calls, each for all its envs) act uniformly at random in the
     box (off-policy warm-up, like SB3's learning_starts phase), then ``kind`` takes over. In [0, 1e9]."""
 
-    polyrl_bond_length: float = 0.1
-    """PolyRL bond length b = |H_e|: size of one step of the action chain, in (0, 2]."""
+    gaussian: GaussianNoiseConfig = field(default_factory=GaussianNoiseConfig)
+    """Parameters of kind "gaussian"."""
 
-    polyrl_persistence_length: float = 1.0
-    """PolyRL persistence length L_p (same units as b); theta_bar = arccos(exp(-b / L_p)); in (0, 1e6]."""
+    ou: OUNoiseConfig = field(default_factory=OUNoiseConfig)
+    """Parameters of kind "ou"."""
 
-    polyrl_sigma: float = 0.05
-    """Std (radians) of the bond angle theta ~ N(theta_bar, sigma), in [0, pi]."""
+    polyrl: PolyRLConfig = field(default_factory=PolyRLConfig)
+    """Parameters of kind "polyrl"."""
 
-    polyrl_compensate_sigma: bool = False
-    """Choose theta_bar so that the realized E[cos theta] = cos(theta_bar) exp(-sigma^2/2) equals
-    exp(-b / L_p) exactly (False: the paper's theta_bar = arccos(exp(-b / L_p)))."""
+    #: Flat keys of the former single-level section -> their place relative to the section, so that the
+    #: loader can tell a user of an old config where each key went.
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {
+        "gaussian_sigma": "gaussian.sigma",
+        "ou_theta": "ou.theta",
+        "ou_sigma": "ou.sigma",
+        "ou_dt": "ou.dt",
+        "polyrl_bond_length": "polyrl.bond_length",
+        "polyrl_persistence_length": "polyrl.persistence_length",
+        "polyrl_sigma": "polyrl.sigma",
+        "polyrl_compensate_sigma": "polyrl.compensate_sigma",
+        "polyrl_epsilon": "polyrl.epsilon",
+        "polyrl_min_check_states": "polyrl.min_check_states",
+        "polyrl_on_exit": "polyrl.on_exit",
+        "polyrl_start": "polyrl.start",
+        "polyrl_start_prob": "polyrl.start_prob",
+        "polyrl_restart_prob": "polyrl.restart_prob",
+        "polyrl_restart_decay": "polyrl.restart_decay",
+        "polyrl_restart_min": "polyrl.restart_min",
+        "polyrl_max_chain_length": "polyrl.max_chain_length",
+    }
 
-    polyrl_epsilon: float = 0.9
-    """Exploration factor epsilon of the radius-of-gyration bounds (1: only reject trajectories more
-    compact than a random walk; small: demand the chain's full persistence), in (0, 1]."""
-
-    polyrl_min_check_states: int = 10
-    """Visited states before the radius-of-gyration check starts, in [3, 1e6]."""
-
-    polyrl_on_exit: str = "policy"
-    """When the chain's next action leaves the box: hand over to the "policy" (the slides end the exploration
-    phase there), or "restart" a new chain at once (then the policy acts only after a radius-of-gyration
-    exit or ``polyrl_max_chain_length``, and the polyrl_restart_* fields have almost no effect)."""
-
-    polyrl_start: str = "policy"
-    """First action A_0 of a chain: the current "policy" action or "uniform" in the box."""
-
-    polyrl_start_prob: float = 1.0
-    """Probability that an episode starts with a chain, in [0, 1]."""
-
-    polyrl_restart_prob: float = 0.05
-    """epsilon_0: probability per policy-controlled step of starting a new chain, in [0, 1]."""
-
-    polyrl_restart_decay: float = 0.999
-    """epsilon_n = max(restart_min, restart_prob * restart_decay^n), n = episodes that env has finished
-    (0 during its first episode); (0, 1]."""
-
-    polyrl_restart_min: float = 0.0
-    """Floor of epsilon_n, in [0, 1]."""
-
-    polyrl_max_chain_length: int = 0
-    """Hand control back to the policy after this many bonds of a chain (its A_0 plus this many steps: L + 1
-    exploratory actions); 0 = no limit. In [0, 1e6]."""
+    #: The per-kind sections and their config classes, in declaration order.
+    SECTIONS: ClassVar[dict[str, type]] = {
+        "gaussian": GaussianNoiseConfig,
+        "ou": OUNoiseConfig,
+        "polyrl": PolyRLConfig,
+    }
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, EXPLORATION_KINDS)
         check_int("warmup_steps", self.warmup_steps, 0, 1_000_000_000)
-        check_range("gaussian_sigma", self.gaussian_sigma, 0.0, 10.0)
-        check_range("ou_theta", self.ou_theta, 0.0, 100.0)
-        check_range("ou_sigma", self.ou_sigma, 0.0, 10.0)
-        check_range("ou_dt", self.ou_dt, 0.0, 100.0, low_inclusive=False)
-        if self.ou_theta * self.ou_dt > 1.0:
-            raise ValueError(
-                f"ou_theta * ou_dt = {self.ou_theta!r} * {self.ou_dt!r} = {self.ou_theta * self.ou_dt:g} "
-                "must be <= 1: a larger Euler step over-corrects and, past 2, the noise grows without bound"
-            )
-        check_range("polyrl_bond_length", self.polyrl_bond_length, 0.0, 2.0, low_inclusive=False)
-        check_range(
-            "polyrl_persistence_length", self.polyrl_persistence_length, 0.0, 1e6, low_inclusive=False
-        )
-        check_range("polyrl_sigma", self.polyrl_sigma, 0.0, math.pi)
-        check_range("polyrl_epsilon", self.polyrl_epsilon, 0.0, 1.0, low_inclusive=False)
-        check_int("polyrl_min_check_states", self.polyrl_min_check_states, 3, 1_000_000)
-        check_choice("polyrl_on_exit", self.polyrl_on_exit, ("restart", "policy"))
-        check_choice("polyrl_start", self.polyrl_start, ("policy", "uniform"))
-        check_range("polyrl_start_prob", self.polyrl_start_prob, 0.0, 1.0)
-        check_range("polyrl_restart_prob", self.polyrl_restart_prob, 0.0, 1.0)
-        check_range("polyrl_restart_decay", self.polyrl_restart_decay, 0.0, 1.0, low_inclusive=False)
-        check_range("polyrl_restart_min", self.polyrl_restart_min, 0.0, 1.0)
-        check_int("polyrl_max_chain_length", self.polyrl_max_chain_length, 0, 1_000_000)
-        if not isinstance(self.polyrl_compensate_sigma, bool):
-            raise ValueError(f"polyrl_compensate_sigma={self.polyrl_compensate_sigma!r} must be a bool")
-        if self.polyrl_compensate_sigma and 0.5 * self.polyrl_sigma**2 > (
-            self.polyrl_bond_length / self.polyrl_persistence_length
-        ):
-            raise ValueError(
-                f"polyrl_sigma={self.polyrl_sigma!r} is too large for polyrl_compensate_sigma: need "
-                f"sigma^2/2 <= b/L_p = {self.polyrl_bond_length / self.polyrl_persistence_length:.4g}"
-            )
+        for name, cls in self.SECTIONS.items():
+            object.__setattr__(self, name, _nested(name, getattr(self, name), cls))
+
+    def unused_sections(self) -> list[str]:
+        """Names of the per-kind sections other than ``kind``'s own whose values differ from their
+        defaults: they have no effect (a saved config lists every section at its value, so sections
+        left at their defaults do not count)."""
+        return [name for name, cls in self.SECTIONS.items()
+                if name != self.kind and getattr(self, name) != cls()]

@@ -1,5 +1,8 @@
 """Deep Deterministic Policy Gradient (Lillicrap et al. 2016, arXiv:1509.02971; Silver et al. 2014).
 
+Long file: the losses, learner, buffer routing, transfer and checkpoint state of one algorithm stay in
+one file that reads top to bottom.
+
 One object holds the actor ``mu(s)``, the critic ``Q(s, a)``, their target copies, both Adam optimizers,
 an optional observation normalizer and the replay buffer(s). The learner calls :meth:`DDPG.update` with
 every batch the collectors produce; the update adds it to the replay buffer and performs as many gradient
@@ -31,7 +34,7 @@ import copy
 import math
 import os
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -98,6 +101,8 @@ def compute_loss_actor(actor: nn.Module, critic: nn.Module, obs: torch.Tensor) -
 class DDPG:
     """DDPG learner (see the module docstring for the maths and the buffers).
 
+    Implements :class:`algos.base.Algorithm`.
+
     Args:
         obs_dim, act_dim: D, A.
         action_low, action_high: (A,) action box; the tanh-bounded actor never leaves it.
@@ -108,6 +113,11 @@ class DDPG:
 
     Counters: ``env_steps`` (transitions added), ``grad_steps`` (critic steps), ``actor_steps``.
     """
+
+    policy_root: ClassVar[str] = "actor"
+    value_root: ClassVar[str] = "critic"
+    net_fields: ClassVar[tuple[str, str]] = ("actor_net", "critic_net")
+    on_policy: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -200,13 +210,42 @@ class DDPG:
         with torch.no_grad():
             return self.actor(self._norm(obs)).cpu().numpy().astype(np.float32)
 
-    def make_policy(self) -> DeterministicActorPolicy:
-        """A CPU worker-side copy of the actor (plus normalizer); load :meth:`policy_weights` into it."""
-        return DeterministicActorPolicy(self.actor, self.obs_norm)
+    def make_policy(self, seed: int = 0) -> DeterministicActorPolicy:
+        """A CPU copy of the current actor (plus normalizer), for single-process scripts; the cluster's
+        workers use :meth:`worker_policy` instead. Load :meth:`policy_weights` into it."""
+        return DeterministicActorPolicy(self.actor, self.obs_norm, seed=seed)
 
     def policy_weights(self) -> dict[str, np.ndarray]:
         """Actor parameters and normalizer statistics as a flat dict of NumPy arrays (``algos.policy``)."""
         return make_weights(self.actor, self.obs_norm)
+
+    @classmethod
+    def worker_policy(cls, obs_dim: int, act_dim: int, action_low: np.ndarray, action_high: np.ndarray,
+                      config: DDPGConfig, residual: bool = False, seed: int = 0) -> DeterministicActorPolicy:
+        """A rollout worker's actor copy, built from ``config`` alone (no critic, targets, optimizers or
+        replay); its values come with the first ``load_weights(algo.policy_weights())``, which is strict.
+        ``residual``: with the residual head of a transferred learner. ``seed`` seeds the initialisation
+        (in a forked torch RNG) and the policy's generator (DDPG's actor draws no noise itself)."""
+        low, high = np.asarray(action_low, np.float32), np.asarray(action_high, np.float32)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            actor = build_deterministic_actor(obs_dim, low, high, config.actor_net)
+        if residual:
+            actor.net = residualize(actor.net)
+        obs_norm = RunningMeanStd((obs_dim,), clip=config.obs_clip) if config.normalize_observations else None
+        return DeterministicActorPolicy(actor, obs_norm, seed=seed)
+
+    @staticmethod
+    def check_exploration(config: DDPGConfig, exploration: Any) -> None:
+        """``algo.exploration_buffer: 'separate'`` needs an exploration whose policy-controlled steps
+        fill B^d: refused (``ValueError`` naming the field) with ``exploration.kind`` gaussian or ou."""
+        kind = exploration.kind
+        if config.exploration_buffer == "separate" and kind in ("gaussian", "ou"):
+            raise ValueError(
+                f"algo.exploration_buffer: 'separate' with exploration.kind: {kind!r} would never train the "
+                f"actor: {kind} noise flags every action exploratory, so the policy buffer B^d stays empty; "
+                "use exploration_buffer: shared, or kind: polyrl (whose policy-controlled steps fill B^d)"
+            )
 
     # ------------------------------------------------------------------ learning
     @property
@@ -243,11 +282,13 @@ class DDPG:
         self.env_steps += n
         return n
 
-    def update(self, batch: TransitionBatch | Mapping[str, np.ndarray] | None = None) -> dict[str, float]:
+    def update(self, batch: TransitionBatch | Mapping[str, np.ndarray] | None = None,
+               defer: bool = False) -> dict[str, float]:
         """Add ``batch`` to the replay buffer(s), then take ``utd_ratio * len(batch)`` gradient steps.
 
         No step is taken until the buffers hold ``learning_starts`` transitions; transitions added before
-        that earn no steps (as in SB3). Fractional step counts carry over to the next call.
+        that earn no steps (as in SB3). Fractional step counts carry over to the next call. ``defer`` is
+        accepted for the :class:`~algos.base.Algorithm` protocol and ignored: nothing here can wait.
 
         Returns metrics: ``critic_loss``, ``actor_loss``, ``mean_q`` (averages over this call's steps; NaN
         when no step was taken), ``grad_steps`` (this call), ``buffer_size``, ``exploration_buffer_size``.
@@ -274,6 +315,10 @@ class DDPG:
             "buffer_size": float(len(self.replay)),
             "exploration_buffer_size": float(0 if self.replay_explore is None else len(self.replay_explore)),
         }
+
+    def finish_update(self) -> dict[str, float]:
+        """Nothing of an update is ever deferred: always ``{}``."""
+        return {}
 
     def _sample(self) -> tuple[dict[str, torch.Tensor], int]:
         """Minibatch (tensors, normalized obs) and the number of leading rows that come from B^d."""
@@ -407,22 +452,22 @@ class DDPG:
     # ------------------------------------------------------------------ transfer
     def load_pretrained(
         self,
-        path_or_state: str | os.PathLike | Mapping[str, Any],
+        source: str | os.PathLike | Mapping[str, Any],
         freeze: Iterable[str] = (),
+        residual: bool = False,
         load_critic: bool = True,
-        residual: bool | None = None,
         freeze_normalizer: bool | None = None,
     ) -> list[str]:
         """Start from another run's actor (and critic), freeze named layers (thesis 4.9).
 
         Args:
-            path_or_state: checkpoint file / run directory / state dict containing a DDPG state (found
+            source: checkpoint file / run directory / state dict containing a DDPG state (found
                 anywhere inside, by its "actor" and "critic" keys).
             freeze: layer names in the namespace of :attr:`modules`, e.g. ``["actor.net.trunk",
                 "critic.net.trunk.0"]``; prefix match (see :func:`algos.transfer.freeze`).
-            load_critic: also load the critic (otherwise it keeps its fresh initialization).
             residual: wrap each loaded network as ``head([trunk(x), x])`` (initialized to reproduce the
-                pretrained function). Default: True when ``freeze`` is non-empty.
+                pretrained function).
+            load_critic: also load the critic (otherwise it keeps its fresh initialization).
             freeze_normalizer: keep the copied observation statistics fixed in this run, so a frozen
                 layer keeps computing the same features of an observation. Default: True when any
                 layer is frozen.
@@ -431,11 +476,9 @@ class DDPG:
         not transferred (a new task). Mismatched sizes raise ValueError naming both sizes.
         """
         names = list(freeze)
-        residual = bool(names) if residual is None else bool(residual)
-        st = find_algo_state(read_state(path_or_state), ("actor", "critic"))
+        st = find_algo_state(read_state(source), (self.policy_root, self.value_root))
         actor_state = st["actor"]
-        pre_obs = input_size(actor_state, "net.trunk.0.")
-        pre_act = int(np.asarray(actor_state["center"]).shape[0])
+        pre_obs, pre_act = _actor_io_sizes(actor_state)
         check_io_sizes("DDPG.load_pretrained (actor)", pre_obs, self.obs_dim, pre_act, self.act_dim)
         loaded = [("actor", self.actor, actor_state)]
         if load_critic:
@@ -465,3 +508,17 @@ class DDPG:
     def frozen_parameters(self) -> list[str]:
         """Names (in :attr:`modules`) of parameters that no update changes."""
         return frozen_parameter_names(self.modules)
+
+    @staticmethod
+    def state_io_sizes(algo_state: Mapping[str, Any]) -> tuple[int, int]:
+        """``(obs_dim, act_dim)`` of a saved :meth:`state_dict`: its ``sizes`` entry, or (older states)
+        the actor's input width and action box length."""
+        sizes = algo_state.get("sizes")
+        if isinstance(sizes, dict) and "obs_dim" in sizes and "act_dim" in sizes:
+            return int(sizes["obs_dim"]), int(sizes["act_dim"])
+        return _actor_io_sizes(algo_state["actor"])
+
+
+def _actor_io_sizes(actor_state: Mapping[str, Any]) -> tuple[int, int]:
+    """``(obs_dim, act_dim)`` from an actor's state_dict (first Linear's input, the box centre's length)."""
+    return input_size(actor_state, "net.trunk.0."), int(np.asarray(actor_state["center"]).shape[0])

@@ -1,6 +1,7 @@
 """Worker-side policies: what a rollout worker needs to act, and nothing else.
 
-A worker holds one of these (built by ``algo.make_policy()``), receives ``algo.policy_weights()``
+A worker holds one of these (built from the config by ``Algo.worker_policy(...)``, or copied from a
+learner by ``algo.make_policy()`` in a single-process script), receives ``algo.policy_weights()``
 (a flat dict of NumPy arrays: cheap to ``ray.put``) through :meth:`load_weights`, and calls
 :meth:`act` once per step for all its envs.
 

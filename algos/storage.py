@@ -79,6 +79,21 @@ class TransitionBatch:
                 f"raw_actions shape {self.raw_actions.shape} != actions shape {self.actions.shape}"
             )
 
+    @classmethod
+    def zeros(cls, num_steps: int, num_envs: int, obs_dim: int, act_dim: int) -> TransitionBatch:
+        """A (T, N) batch of zeros (``raw_actions`` included) for a collector to fill in place."""
+        t, n = num_steps, num_envs
+        return cls(
+            obs=np.zeros((t, n, obs_dim), np.float32),
+            actions=np.zeros((t, n, act_dim), np.float32),
+            rewards=np.zeros((t, n), np.float32),
+            next_obs=np.zeros((t, n, obs_dim), np.float32),
+            terminated=np.zeros((t, n), np.bool_),
+            truncated=np.zeros((t, n), np.bool_),
+            exploratory=np.zeros((t, n), np.bool_),
+            raw_actions=np.zeros((t, n, act_dim), np.float32),
+        )
+
     @property
     def num_steps(self) -> int:
         """T."""

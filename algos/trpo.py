@@ -1,6 +1,9 @@
 """Trust Region Policy Optimization (Schulman, Levine, Moritz, Jordan, Abbeel 2015,
 arXiv:1502.05477) with GAE (Schulman et al. 2016, arXiv:1506.02438).
 
+Long file: the learner, its update steps, transfer and checkpoint state stay in one file that reads
+top to bottom (split, reading TRPO would mean opening three files).
+
 One :meth:`TRPO.update` on a (T, N) batch collected with the current weights:
 
 1. Normalize ``obs`` / ``next_obs`` with the observation statistics *as they were at collection
@@ -20,7 +23,7 @@ One :meth:`TRPO.update` on a (T, N) batch collected with the current weights:
    normalizer when ``normalize_values``).
 7. Observation statistics updated with this batch's raw observations (for the next broadcast).
 
-Deferred value fit (``update(batch, defer_value_fit=True)``): step 6 is stored instead of run, and
+Deferred value fit (``update(batch, defer=True)``): step 6 is stored instead of run, and
 :meth:`TRPO.finish_update` runs it later. The policy weights for the next collection do not depend
 on it (step 6 changes only ``vf``, whose next use is step 2 of the *next* update), so a distributed
 learner can hand out the new weights first and fit the value net while the workers collect. Every
@@ -38,8 +41,8 @@ from __future__ import annotations
 import copy
 import math
 import os
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Iterable, Mapping
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -57,15 +60,45 @@ from algos.maths import (
     gae,
     set_flat_params,
 )
-from algos.networks import build_gaussian_policy, build_value_function, gaussian_kl, gaussian_log_prob
+from algos.networks import (
+    GaussianPolicy,
+    build_gaussian_policy,
+    build_value_function,
+    gaussian_kl,
+    gaussian_log_prob,
+)
 from algos.normalizer import RunningMeanStd
 from algos.optim import make_adam
 from algos.policy import GaussianActorPolicy, make_weights
 from algos.storage import TransitionBatch
 
 
+class OldPolicy(NamedTuple):
+    """pi_old on the batch, fixed for steps 3-5: means (B, A), log-stds (B, A), log-probs (B,)."""
+
+    mean: torch.Tensor
+    log_std: torch.Tensor
+    logp: torch.Tensor
+
+
+def surrogate(pi: GaussianPolicy, obs: torch.Tensor, acts: torch.Tensor, adv: torch.Tensor,
+              old: OldPolicy) -> torch.Tensor:
+    """Step 3: ``mean(pi(a|s) / pi_old(a|s) * A)`` (scalar) for obs (B, D), acts (B, A), adv (B,)."""
+    mean, log_std = pi(obs)
+    ratio = torch.exp(gaussian_log_prob(mean, log_std, acts) - old.logp)
+    return (ratio * adv).mean()
+
+
+def mean_kl(pi: GaussianPolicy, obs: torch.Tensor, old: OldPolicy) -> torch.Tensor:
+    """Mean over the batch of KL(pi_old(.|s) || pi(.|s)) (scalar), the trust region's measure."""
+    mean, log_std = pi(obs)
+    return gaussian_kl(old.mean, old.log_std, mean, log_std).mean()
+
+
 class TRPO:
     """TRPO learner: Gaussian policy ``pi``, value function ``vf``, normalizers, value optimizer.
+
+    Implements :class:`algos.base.Algorithm`.
 
     Args:
         obs_dim, act_dim: D, A.
@@ -80,6 +113,11 @@ class TRPO:
         modules: ``nn.ModuleDict({"pi": ..., "vf": ...})``; freeze names are relative to it,
             e.g. "pi.net.trunk", "pi.log_std", "vf.net.trunk.0".
     """
+
+    policy_root: ClassVar[str] = "pi"
+    value_root: ClassVar[str] = "vf"
+    net_fields: ClassVar[tuple[str, str]] = ("policy_net", "value_net")
+    on_policy: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -124,7 +162,7 @@ class TRPO:
         self._build_optimizer()
 
     # ------------------------------------------------------------------------------------------
-    # acting / weights
+    # acting / weights / worker side
     # ------------------------------------------------------------------------------------------
 
     def _build_optimizer(self) -> None:
@@ -154,18 +192,50 @@ class TRPO:
         return np.clip(mean, self.action_low, self.action_high).astype(np.float32)
 
     def make_policy(self, seed: int = 0) -> GaussianActorPolicy:
-        """A CPU worker-side copy (:class:`~algos.policy.GaussianActorPolicy`) of the current policy."""
+        """A CPU copy (:class:`~algos.policy.GaussianActorPolicy`) of the current policy, for
+        single-process scripts; the cluster's workers use :meth:`worker_policy` instead."""
         return GaussianActorPolicy(self.pi, self.obs_norm, self.action_low, self.action_high, seed=seed)
 
     def policy_weights(self) -> dict[str, np.ndarray]:
         """Actor parameters + observation statistics as NumPy arrays (see :mod:`algos.policy`)."""
         return make_weights(self.pi, self.obs_norm)
 
+    @classmethod
+    def worker_policy(cls, obs_dim: int, act_dim: int, action_low: np.ndarray, action_high: np.ndarray,
+                      config: TRPOConfig, residual: bool = False, seed: int = 0) -> GaussianActorPolicy:
+        """A rollout worker's policy copy, built from ``config`` alone (no value net, optimizer or
+        return normalizer); its values come with the first ``load_weights(algo.policy_weights())``,
+        which is strict. ``residual``: with the residual head of a transferred learner.
+        ``seed`` seeds the initialisation (in a forked torch RNG) and the action noise."""
+        low, high = np.asarray(action_low, np.float32), np.asarray(action_high, np.float32)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            actor = build_gaussian_policy(obs_dim, act_dim, config.policy_net, config.init_log_std)
+        if residual:
+            actor.net = transfer.residualize(actor.net)
+        obs_norm = RunningMeanStd((obs_dim,), clip=config.obs_clip) if config.normalize_observations else None
+        return GaussianActorPolicy(actor, obs_norm, low, high, seed=seed)
+
+    @staticmethod
+    def check_exploration(config: TRPOConfig, exploration: Any) -> None:
+        """TRPO explores through its own Gaussian only: ``exploration.kind`` must be "none" and
+        ``exploration.warmup_steps`` 0 (raises ``ValueError`` naming the field otherwise)."""
+        kind, warmup = exploration.kind, exploration.warmup_steps
+        if kind == "none" and not warmup:
+            return
+        field, value = ("exploration.kind", repr(kind)) if kind != "none" else (
+            "exploration.warmup_steps", str(warmup))
+        raise ValueError(
+            f"{field}: {value} does not work with TRPO, which is on-policy and explores through its own "
+            "Gaussian policy (actions from another process have no probability under it); use "
+            "exploration: {kind: none, warmup_steps: 0}"
+        )
+
     # ------------------------------------------------------------------------------------------
     # update
     # ------------------------------------------------------------------------------------------
 
-    def update(self, batch: TransitionBatch, defer_value_fit: bool = False) -> dict[str, float]:
+    def update(self, batch: TransitionBatch, defer: bool = False) -> dict[str, float]:
         """One TRPO iteration on ``batch`` (collected with the current weights). Returns metrics:
 
         kl, entropy, surrogate_gain, linesearch_steps, step_accepted, value_loss,
@@ -178,10 +248,56 @@ class TRPO:
         units when ``normalize_values``); ``explained_variance`` of the *pre-update* values
         against the GAE returns (Spinning Up / baselines convention).
 
-        With ``defer_value_fit`` the value fit (step 6) is left for :meth:`finish_update`, which
-        returns ``value_loss``; the policy, the normalizers' use and the counters are final already.
+        With ``defer`` the value fit (step 6) is left for :meth:`finish_update`, which returns
+        ``value_loss``; the policy, the normalizers' use and the counters are final already.
         """
         self.finish_update()
+        self._check_batch(batch)
+        b = batch.num_steps * batch.num_envs
+
+        # -- 1. observations, normalized with the collection-time statistics ----------------------
+        obs_raw = batch.obs.reshape(b, self.obs_dim)
+        obs = self._norm_obs(obs_raw)
+        next_obs = self._norm_obs(batch.next_obs.reshape(b, self.obs_dim))
+        acts_np = batch.raw_actions if batch.raw_actions is not None else batch.actions
+        acts = torch.as_tensor(acts_np.reshape(b, self.act_dim), device=self.device)
+
+        # -- 2. advantages ------------------------------------------------------------------------
+        values, adv, returns = self._advantages(batch, obs, next_obs)
+        adv_used = adv
+        if self.config.normalize_advantages and b > 1:
+            adv_used = (adv - adv.mean()) / (adv.std() + 1e-8)
+
+        # -- 3.-5. policy step --------------------------------------------------------------------
+        metrics = self._policy_step(obs, acts, adv_used)
+
+        metrics["explained_variance"] = explained_variance(values, returns)
+        metrics["advantage_mean"] = float(adv.mean())
+        metrics["return_mean"] = float(returns.mean())
+
+        # -- 7. observation statistics for the next collection ------------------------------------
+        # (the value fit below uses ``obs`` normalized before this update, in either order)
+        if self.obs_norm is not None:
+            self.obs_norm.update(obs_raw)
+        self.iterations += 1
+        self.total_steps += b
+
+        # -- 6. value fit (now, or at the next finish_update) -------------------------------------
+        self._pending_value_fit = (obs, returns)
+        if not defer:
+            metrics.update(self.finish_update())
+        return metrics
+
+    def finish_update(self) -> dict[str, float]:
+        """Run a deferred value fit (step 6); ``{"value_loss": ...}``, or ``{}`` when none is pending."""
+        if self._pending_value_fit is None:
+            return {}
+        obs, returns = self._pending_value_fit
+        self._pending_value_fit = None
+        return {"value_loss": self._fit_value(obs, returns)}
+
+    def _check_batch(self, batch: TransitionBatch) -> None:
+        """Refuse a batch of other sizes, or one whose actions did not come from the policy."""
         if not isinstance(batch, TransitionBatch):
             raise ValueError(f"batch must be a TransitionBatch, got {type(batch).__name__}")
         if batch.obs_dim != self.obs_dim or batch.act_dim != self.act_dim:
@@ -205,23 +321,17 @@ class TRPO:
                     f"batch.actions differ from the clipped policy samples (raw_actions) at {int(off.sum())} "
                     "entries: the executed actions did not come from the policy, and TRPO is on-policy"
                 )
-        cfg = self.config
-        t_len, n_env = batch.num_steps, batch.num_envs
-        b = t_len * n_env
-        dev = self.device
-        obs_raw = batch.obs.reshape(b, self.obs_dim)
-        obs = self._norm_obs(obs_raw)
-        next_obs = self._norm_obs(batch.next_obs.reshape(b, self.obs_dim))
-        acts_np = batch.raw_actions if batch.raw_actions is not None else batch.actions
-        acts = torch.as_tensor(acts_np.reshape(b, self.act_dim), device=dev)
 
-        # -- 2. advantages ------------------------------------------------------------------------
+    def _advantages(self, batch: TransitionBatch, obs: torch.Tensor, next_obs: torch.Tensor,
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Step 2: (pre-update values V(s), GAE advantages, returns), each (B,)."""
+        cfg, dev = self.config, self.device
+        t_len, n_env = batch.num_steps, batch.num_envs
         with torch.no_grad():
             values = self._values(obs)
             next_values = self._values(next_obs)
-        rewards = torch.as_tensor(batch.rewards, device=dev)
         adv, returns = gae(
-            rewards,
+            torch.as_tensor(batch.rewards, device=dev),
             values.view(t_len, n_env),
             next_values.view(t_len, n_env),
             torch.as_tensor(batch.terminated, device=dev),
@@ -229,58 +339,17 @@ class TRPO:
             cfg.gamma,
             cfg.gae_lambda,
         )
-        adv, returns = adv.reshape(b), returns.reshape(b)
-        adv_used = adv
-        if cfg.normalize_advantages and b > 1:
-            adv_used = (adv - adv.mean()) / (adv.std() + 1e-8)
-
-        # -- 3.-5. policy step --------------------------------------------------------------------
-        metrics = self._policy_step(obs, acts, adv_used)
-
-        metrics["explained_variance"] = explained_variance(values, returns)
-        metrics["advantage_mean"] = float(adv.mean())
-        metrics["return_mean"] = float(returns.mean())
-
-        # -- 7. observation statistics for the next collection ------------------------------------
-        # (the value fit below uses ``obs`` normalized before this update, in either order)
-        if self.obs_norm is not None:
-            self.obs_norm.update(obs_raw)
-        self.iterations += 1
-        self.total_steps += b
-
-        # -- 6. value fit (now, or at the next finish_update) -------------------------------------
-        self._pending_value_fit = (obs, returns)
-        if not defer_value_fit:
-            metrics.update(self.finish_update())
-        return metrics
-
-    def finish_update(self) -> dict[str, float]:
-        """Run a deferred value fit (step 6); ``{"value_loss": ...}``, or ``{}`` when none is pending."""
-        if self._pending_value_fit is None:
-            return {}
-        obs, returns = self._pending_value_fit
-        self._pending_value_fit = None
-        return {"value_loss": self._fit_value(obs, returns)}
+        return values, adv.reshape(t_len * n_env), returns.reshape(t_len * n_env)
 
     def _policy_step(self, obs: torch.Tensor, acts: torch.Tensor, adv: torch.Tensor) -> dict[str, float]:
-        cfg = self.config
+        """Steps 3-5 on the trainable policy parameters; the step's metrics (zeros when no step)."""
         params = transfer.trainable_parameters(self.pi)
         with torch.no_grad():
             old_mean, old_log_std = self.pi(obs)
             # Trap: log_std is an expand() *view* of the parameter; without clone() the "old"
             # distribution would follow the in-place parameter updates of the line search.
             old_mean, old_log_std = old_mean.clone(), old_log_std.clone()
-            old_logp = gaussian_log_prob(old_mean, old_log_std, acts)
-
-        def surrogate() -> torch.Tensor:
-            mean, log_std = self.pi(obs)
-            ratio = torch.exp(gaussian_log_prob(mean, log_std, acts) - old_logp)
-            return (ratio * adv).mean()
-
-        def mean_kl() -> torch.Tensor:
-            mean, log_std = self.pi(obs)
-            return gaussian_kl(old_mean, old_log_std, mean, log_std).mean()
-
+            old = OldPolicy(old_mean, old_log_std, gaussian_log_prob(old_mean, old_log_std, acts))
         out = {
             "kl": 0.0,
             "surrogate_gain": 0.0,
@@ -290,47 +359,61 @@ class TRPO:
             "grad_norm": 0.0,
         }
         if params:
-            surr0 = surrogate()
-            g = flat_grad(surr0, params)
-            out["grad_norm"] = float(g.norm())
-            grad_kl = flat_grad(mean_kl(), params, create_graph=True)
-
-            def fvp(v: torch.Tensor) -> torch.Tensor:
-                return fisher_vector_product(grad_kl, params, v, cfg.damping)
-
-            x = conjugate_gradient(fvp, g, cfg.cg_iters, cfg.cg_residual_tol)
-            xhx = float(torch.dot(x, fvp(x)))
-            if math.isfinite(xhx) and xhx > 0 and float(g.norm()) > 0:
-                full_step = math.sqrt(2.0 * cfg.max_kl / xhx) * x
-                out["expected_improvement"] = float(torch.dot(g, full_step))
-                x0 = flat_params(params)
-
-                def evaluate(theta: torch.Tensor) -> tuple[float, float]:
-                    set_flat_params(params, theta)
-                    with torch.no_grad():
-                        return float(surrogate()), float(mean_kl())
-
-                theta, steps, ok, surr, kl = backtracking_line_search(
-                    evaluate,
-                    x0,
-                    full_step,
-                    float(surr0.detach()),
-                    cfg.max_kl,
-                    cfg.line_search_backtrack,
-                    cfg.line_search_steps,
-                )
-                set_flat_params(params, theta)
-                out.update(
-                    kl=kl,
-                    surrogate_gain=surr - float(surr0.detach()),
-                    linesearch_steps=float(steps),
-                    step_accepted=float(ok),
-                )
+            out.update(self._natural_gradient_step(params, obs, acts, adv, old))
         out["entropy"] = float(self.pi.entropy().detach())
         out["policy_std"] = float(torch.exp(self.pi.log_std.detach()).mean())
         return out
 
+    def _natural_gradient_step(self, params: list[nn.Parameter], obs: torch.Tensor, acts: torch.Tensor,
+                               adv: torch.Tensor, old: OldPolicy) -> dict[str, float]:
+        """Steps 3-5: surrogate gradient g, ``x ~= F^-1 g``, the full step and its line search."""
+        cfg = self.config
+        # -- 3. surrogate gradient
+        surr0 = surrogate(self.pi, obs, acts, adv, old)
+        g = flat_grad(surr0, params)
+        out = {"grad_norm": float(g.norm())}
+        # -- 4. conjugate gradient on the Fisher-vector product
+        grad_kl = flat_grad(mean_kl(self.pi, obs, old), params, create_graph=True)
+
+        def fvp(v: torch.Tensor) -> torch.Tensor:
+            return fisher_vector_product(grad_kl, params, v, cfg.damping)
+
+        x = conjugate_gradient(fvp, g, cfg.cg_iters, cfg.cg_residual_tol)
+        xhx = float(torch.dot(x, fvp(x)))
+        if not (math.isfinite(xhx) and xhx > 0 and float(g.norm()) > 0):
+            return out
+        # -- 5. full step, line search
+        full_step = math.sqrt(2.0 * cfg.max_kl / xhx) * x
+        out["expected_improvement"] = float(torch.dot(g, full_step))
+        out.update(self._line_search(params, obs, acts, adv, old, full_step, float(surr0.detach())))
+        return out
+
+    def _line_search(self, params: list[nn.Parameter], obs: torch.Tensor, acts: torch.Tensor,
+                     adv: torch.Tensor, old: OldPolicy, full_step: torch.Tensor, surr0: float,
+                     ) -> dict[str, float]:
+        """Step 5: backtrack from ``full_step``; leaves the policy at the accepted (or old) parameters."""
+        cfg = self.config
+
+        def evaluate(theta: torch.Tensor) -> tuple[float, float]:
+            set_flat_params(params, theta)
+            with torch.no_grad():
+                return float(surrogate(self.pi, obs, acts, adv, old)), float(mean_kl(self.pi, obs, old))
+
+        theta, steps, ok, surr, kl = backtracking_line_search(
+            evaluate,
+            flat_params(params),
+            full_step,
+            surr0,
+            cfg.max_kl,
+            cfg.line_search_backtrack,
+            cfg.line_search_steps,
+        )
+        set_flat_params(params, theta)
+        return {"kl": kl, "surrogate_gain": surr - surr0, "linesearch_steps": float(steps),
+                "step_accepted": float(ok)}
+
     def _fit_value(self, obs: torch.Tensor, returns: torch.Tensor) -> float:
+        """Step 6: minibatch Adam on (standardized) returns; the last epoch's mean loss."""
         cfg = self.config
         if self.vf_opt is None:
             return float("nan")
@@ -362,24 +445,23 @@ class TRPO:
 
     def load_pretrained(
         self,
-        path_or_state: str | os.PathLike | Mapping[str, Any],
-        freeze: list[str] | tuple[str, ...] | None = None,
+        source: str | os.PathLike | Mapping[str, Any],
+        freeze: Iterable[str] = (),
         residual: bool = False,
-        load_value: bool = True,
+        load_critic: bool = True,
         freeze_normalizer: bool | None = None,
     ) -> list[str]:
         """Start from another run's TRPO policy (and value function), freezing named layers.
 
         Args:
-            path_or_state: a checkpoint file / run directory (read with
-                ``torch.load(weights_only=True)``) or an already loaded state; the TRPO state
-                (a dict with "pi" and "vf") is found anywhere inside it.
+            source: a checkpoint file / run directory (read with ``torch.load(weights_only=True)``)
+                or an already loaded state; the TRPO state (a dict with "pi" and "vf") is found
+                anywhere inside it.
             freeze: names relative to :attr:`modules` ("pi.net.trunk", "pi.net.trunk.0",
-                "pi.log_std", "vf.net.trunk", ...). Default: ``["pi.net.trunk"]`` when
-                ``residual`` else nothing.
+                "pi.log_std", "vf.net.trunk", ...); nothing by default.
             residual: thesis 4.9 residual head: the policy's mean becomes
                 ``head([trunk(obs), obs])``, initialised to reproduce the pretrained policy.
-            load_value: also copy the value network (else it starts fresh).
+            load_critic: also copy the value network and its return statistics (else it starts fresh).
             freeze_normalizer: keep the copied observation statistics fixed in this run.
                 Default: True when any layer is frozen.
 
@@ -394,55 +476,59 @@ class TRPO:
             ValueError: observation/action sizes differ (both named), or a layer name is unknown.
         """
         self.finish_update()
-        src = transfer.find_algo_state(transfer.read_state(path_or_state), ("pi", "vf"))
+        src = transfer.find_algo_state(transfer.read_state(source), (self.policy_root, self.value_root))
+        self._load_pretrained_networks(src, load_critic)
+        if self.obs_norm is not None and src.get("obs_norm") is not None:
+            self.obs_norm.load_state_dict(_norm_numpy(src["obs_norm"]))
+        if load_critic and self.ret_norm is not None and src.get("ret_norm") is not None:
+            self.ret_norm.load_state_dict(_norm_numpy(src["ret_norm"]))
+        if residual:
+            self._make_residual()
+        self._frozen = sorted(set(self._frozen) | set(transfer.freeze(self.modules, list(freeze))))
+        transfer.fix_normalizer(self.obs_norm, self._frozen, freeze_normalizer)
+        self._build_optimizer()
+        return list(self._frozen)
+
+    def _load_pretrained_networks(self, src: Mapping[str, Any], load_critic: bool) -> None:
+        """Copy ``pi`` (and ``vf``) after checking the sizes; a residual source makes ``pi`` residual."""
         pi_state = transfer.to_tensor_state(src["pi"])
-        transfer.check_io_sizes(
-            "TRPO.load_pretrained",
-            transfer.input_size(pi_state, "net.trunk.0."),
-            self.obs_dim,
-            int(np.asarray(pi_state["log_std"]).shape[0]),
-            self.act_dim,
-        )
+        pre_obs, pre_act = self.state_io_sizes({"pi": pi_state})
+        transfer.check_io_sizes("TRPO.load_pretrained", pre_obs, self.obs_dim, pre_act, self.act_dim)
         if transfer.is_residual_state(pi_state) and not self._residual:
             self._make_residual()
         try:
             self.pi.load_state_dict(pi_state)
-            if load_value:
+            if load_critic:
                 self.vf.load_state_dict(transfer.to_tensor_state(src["vf"]))
         except RuntimeError as e:  # hidden-size mismatch: say so plainly
             raise ValueError(
                 f"TRPO.load_pretrained: pretrained network shapes differ from this config: {e}"
             ) from e
-        if self.obs_norm is not None and src.get("obs_norm") is not None:
-            self.obs_norm.load_state_dict(_norm_numpy(src["obs_norm"]))
-        if load_value and self.ret_norm is not None and src.get("ret_norm") is not None:
-            self.ret_norm.load_state_dict(_norm_numpy(src["ret_norm"]))
-        if residual:
-            self._make_residual()
-        names = list(freeze) if freeze is not None else (["pi.net.trunk"] if residual else [])
-        self._frozen = sorted(set(self._frozen) | set(transfer.freeze(self.modules, names)))
-        transfer.fix_normalizer(self.obs_norm, self._frozen, freeze_normalizer)
-        self._build_optimizer()
-        return list(self._frozen)
 
     def _make_residual(self) -> None:
         self.pi.net = transfer.residualize(self.pi.net)
         self._residual = True
 
-    @property
     def frozen_parameters(self) -> list[str]:
         """Full names (relative to :attr:`modules`) of frozen parameters."""
         return transfer.frozen_parameter_names(self.modules)
+
+    @staticmethod
+    def state_io_sizes(algo_state: Mapping[str, Any]) -> tuple[int, int]:
+        """``(obs_dim, act_dim)`` of a saved :meth:`state_dict`: the policy's input width and the
+        length of its ``log_std``."""
+        pi = algo_state["pi"]
+        return transfer.input_size(pi, "net.trunk.0."), int(np.asarray(pi["log_std"]).shape[0])
 
     # ------------------------------------------------------------------------------------------
     # state
     # ------------------------------------------------------------------------------------------
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, include_replay: bool = True) -> dict[str, Any]:
         """Everything needed to resume exactly: networks, optimizer, normalizers, counters,
         generators, and the transfer structure (residual head, frozen names). Only plain
         containers, tensors and NumPy arrays (safe for ``torch.load(weights_only=True)``).
-        A deferred value fit is finished first."""
+        A deferred value fit is finished first. ``include_replay`` is ignored (no replay)."""
         self.finish_update()
         return {
             "pi": {k: v.detach().cpu().clone() for k, v in self.pi.state_dict().items()},
@@ -455,7 +541,7 @@ class TRPO:
             "rng": copy.deepcopy(self.rng.bit_generator.state),
             "act_rng": copy.deepcopy(self.act_rng.bit_generator.state),
             "residual": self._residual,
-            "frozen": list(self.frozen_parameters),
+            "frozen": self.frozen_parameters(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:

@@ -48,13 +48,8 @@ from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/m
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.trpo import TRPO  # noqa: E402
-from cluster.actors import (  # noqa: E402
-    WorkerSpec,
-    _make_policy,
-    env_spaces,
-    make_env_fn,
-    remote_worker_class,
-)
+from cluster.actors import remote_worker_class  # noqa: E402
+from cluster.build import EnvFactory, WorkerSpec, env_spaces, make_worker_policy  # noqa: E402
 
 
 def proc_cpu_seconds(pid: int) -> float:
@@ -69,11 +64,9 @@ CFG = TRPOConfig(policy_net=NetConfig((64, 64)), value_net=NetConfig((64, 64)))
 def plain_collector(env_id: str, k: int, seed: int, steps: int) -> tuple[Collector, dict]:
     """The benchmark's plain collector (k envs, the 64-64 policy with seed-0 random weights), warmed up;
     returns it with the weights dict a worker would be sent."""
-    obs_dim, act_dim, low, high = env_spaces(env_id, {})
-    weights = TRPO(obs_dim, act_dim, low, high, CFG, seed=0).policy_weights()
-    spec = WorkerSpec(env_id=env_id, num_envs=k, base_seed=seed, algo="trpo", algo_config=CFG)
-    col = Collector([make_env_fn(env_id, {})] * k, _make_policy(spec, obs_dim, act_dim, low, high, seed=seed),
-                    seed=seed)
+    spaces = env_spaces(env_id, {})
+    weights = TRPO(*spaces, CFG, seed=0).policy_weights()
+    col = Collector([EnvFactory(env_id)] * k, make_worker_policy("trpo", CFG, spaces, seed=seed), seed=seed)
     col.set_weights(weights)
     col.collect(steps)  # warm-up
     return col, weights

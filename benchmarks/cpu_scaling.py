@@ -1,6 +1,6 @@
 """How much two processes get out of this machine's cores, per kind of work (the ceiling of section 8).
 
-The collection and end-to-end goals of issue 4 ask two worker processes for 1.7x one process. Whether a
+The collection and end-to-end speed goals ask two worker processes for 1.7x one process. Whether a
 machine can give that depends on the work: vCPUs that share a physical core's floating-point units
 (hyperthread siblings on the host, or a host that packs VMs) scale integer-bound code well and
 floating-point-bound code badly. This script runs three kinds of work for ``--seconds`` each, first in one

@@ -103,7 +103,10 @@ def run_ours(spec: dict) -> dict:
         actor_lr=1e-3, critic_lr=1e-3, exploration_buffer=spec.get("exploration_buffer", "shared"),
     )
     algo = DDPG(obs_dim, len(low), low, high, cfg, seed=spec["seed"])
-    ecfg = ExplorationConfig(warmup_steps=spec["learning_starts"], **spec["exploration"])
+    # spec["exploration"] is plain (picklable): {"kind": ..., "<kind>": {field: value}}
+    ex = spec["exploration"]
+    sections = {name: cls(**ex[name]) for name, cls in ExplorationConfig.SECTIONS.items() if name in ex}
+    ecfg = ExplorationConfig(kind=ex["kind"], warmup_steps=spec["learning_starts"], **sections)
     expl = make_exploration(ecfg, 1, low, high, seed=spec["seed"])
     col = Collector([make_env], algo.make_policy(), expl, seed=spec["seed"])
     return _train_loop(spec, algo.act, lambda n: _ours_chunk(col, algo, n), lambda: col.total_steps)
@@ -129,7 +132,7 @@ def run_sb3(spec: dict) -> dict:
     env = make_env()
     act_dim = env.action_space.shape[0]
     half_box = (env.action_space.high - env.action_space.low) / 2
-    sigma = spec["exploration"].get("gaussian_sigma", 0.1) * half_box
+    sigma = spec["exploration"].get("gaussian", {}).get("sigma", 0.1) * half_box
     model = SB3DDPG(
         "MlpPolicy", env, learning_rate=1e-3, buffer_size=spec["buffer_size"],
         learning_starts=spec["learning_starts"], batch_size=spec["batch_size"], tau=0.005, gamma=0.99,
@@ -366,7 +369,7 @@ def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     info = machine_info()
     started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
-    noise = {"kind": "gaussian", "gaussian_sigma": 0.1}
+    noise = {"kind": "gaussian", "gaussian": {"sigma": 0.1}}
     specs = [
         spec_from_args(args, "ddpg_hopper", arm, arm, seed, make_hopper, noise)
         for seed in args.seeds

@@ -46,7 +46,7 @@ from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/m
 from cluster.config import config_from_dict  # noqa: E402
 from cluster.driver import train  # noqa: E402
 
-#: Issue 4, section 8: what this machine did with the SB3 side when the goals were set.
+#: What this machine did with the SB3 side when the speed goals were set (steps/s).
 REFERENCE = {"trpo": 1270.0, "ddpg": 95.0}
 GOALS = {"trpo": 3.0, "ddpg": 2.0}
 
@@ -75,7 +75,7 @@ def ours(algo: str, args, logdir: Path, threads: int) -> dict:
             "critic_net": {"hidden_sizes": [400, 300], "activation": "relu", "orthogonal_init": False},
             "batch_size": 256, "utd_ratio": 1.0, "learning_starts": args.ddpg_learning_starts,
             "buffer_size": 1_000_000,
-        }, exploration={"kind": "gaussian", "gaussian_sigma": 0.1},
+        }, exploration={"kind": "gaussian", "gaussian": {"sigma": 0.1}},
             train={"total_steps": args.ddpg_steps, "steps_per_iteration": 500,
                    "chunk_steps": args.chunk_steps, "weight_sync_every": 1})
     data["train"]["learner_threads"] = threads
@@ -290,7 +290,7 @@ def main() -> None:
         "stepping envs in parallel worker processes (and, for DDPG, collecting while the learner updates), "
         "so it needs free cores: it cannot be read off a machine whose cores are all busy with other jobs.",
         "",
-        "The issue's reference numbers for the SB3 side on the machine where the goals were set: "
+        "Reference numbers for the SB3 side on the machine where the goals were set: "
         + ", ".join(f"{k} about {v:g} steps/s" for k, v in REFERENCE.items()) + ".",
         "Batches: TRPO "
         f"{args.trpo_batch} env steps per update on both sides; DDPG one gradient step per env step "

@@ -4,7 +4,7 @@ For each preset and each of its non-flat segments, the Ant is spawned (pitched i
 its feet) 25% of the way along the segment, no termination, for ``--seconds`` of simulated time and
 several reset-noise seeds, under two controllers:
 
-* ``passive``: zero torque (the issue's test);
+* ``passive``: zero torque (can the Ant stand at all);
 * ``crouch``: a fixed-posture PD controller (hips 0, ankles 0.6 rad: torso lowered), no learning.
   It tells terrain that gives no grip (the Ant slides whatever it does) from terrain where a
   passive Ant merely tips over backwards because its centre of mass is too high.

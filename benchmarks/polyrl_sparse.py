@@ -9,7 +9,7 @@ only by exploring.
 Arms (same seeds, same env-step budget, same DDPG settings and warm-up, run side by side):
 
 - ``gaussian``: Gaussian noise sigma 0.1 (normalized units), one shared replay buffer.
-- ``polyrl``: :class:`algos.exploration.PolyRLExploration` (chain of persistent actions, radius-of-gyration
+- ``polyrl``: :class:`algos.polyrl.PolyRLExploration` (chain of persistent actions, radius-of-gyration
   check, hand-over to the policy when the chain leaves the box, decaying restart probability); its
   exploratory transitions go to their own buffer B^e, which trains only the critic (the slides' Alg. 1).
 
@@ -97,7 +97,7 @@ def write_report(results: list[dict], args, info: dict, started: str, polyrl: di
         f"- DDPG (both arms): net {tuple(args.net)} relu, batch {args.batch_size}, UTD {args.utd}, "
         f"learning_starts = uniform warm-up {args.learning_starts}, update every {args.chunk} env steps",
         "- gaussian arm: sigma 0.1, shared buffer; polyrl arm: "
-        + ", ".join(f"{k}={v}" for k, v in polyrl.items() if k != "kind")
+        + ", ".join(f"polyrl.{k}={v}" for k, v in polyrl["polyrl"].items())
         + ", exploration buffer B^e (critic only), exploration_batch_fraction 0.5",
         f"- budget per arm: {args.steps} env steps or {args.time_limit:.0f} s; seeds {args.seeds}; "
         f"evaluation every {args.eval_every} steps, {args.eval_episodes} deterministic episodes",
@@ -163,12 +163,11 @@ def main() -> None:
     info = machine_info()
     started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
     make_env = functools.partial(make_sparse_hopper, args.threshold)
-    gaussian = {"kind": "gaussian", "gaussian_sigma": 0.1}
-    polyrl = {
-        "kind": "polyrl", "polyrl_bond_length": 0.2, "polyrl_persistence_length": 2.0, "polyrl_sigma": 0.1,
-        "polyrl_epsilon": 0.9, "polyrl_on_exit": "policy", "polyrl_start": "policy",
-        "polyrl_restart_prob": 0.05, "polyrl_restart_decay": 0.999, "polyrl_restart_min": 0.01,
-    }
+    gaussian = {"kind": "gaussian", "gaussian": {"sigma": 0.1}}
+    polyrl = {"kind": "polyrl", "polyrl": {
+        "bond_length": 0.2, "persistence_length": 2.0, "sigma": 0.1, "epsilon": 0.9, "on_exit": "policy",
+        "start": "policy", "restart_prob": 0.05, "restart_decay": 0.999, "restart_min": 0.01,
+    }}
     specs = []
     for seed in args.seeds:
         specs.append(spec_from_args(args, "polyrl_sparse", "gaussian", "ours", seed, make_env, gaussian))

@@ -1,6 +1,6 @@
 """Learning benchmark: our TRPO (algos.trpo) against sb3-contrib's TRPO on Hopper-v5.
 
-Both sides use the same settings (issue 3, section 8):
+Both sides use the same settings:
 
 * policy and value networks 64-64 tanh, orthogonal init, state-independent log-std (init 0);
 * rollout of ``--n-steps`` env steps per iteration from one env, GAE(0.99, 0.95), max KL 0.01,

@@ -1,7 +1,7 @@
 """Ant climbing environments (Gymnasium) and their terrain courses.
 
 ``import climb`` registers the environment ids below; every id accepts the keyword arguments of
-:class:`climb.env.EnvConfig` plus ``course=`` / ``slope_deg=`` / ``friction=`` / ``render_mode=`` through
+:class:`climb.config.EnvConfig` plus ``course=`` / ``slope_deg=`` / ``friction=`` / ``render_mode=`` through
 ``gymnasium.make``. This package imports nothing from the rest of the toolkit (no torch, no Ray).
 """
 

@@ -1,6 +1,6 @@
 """The Ant climbing environment (Gymnasium API) on any :class:`~climb.courses.Course`.
 
-Reward (thesis ``seeds/001`` section 4.5, eq. for the steps/slope experiments)::
+Reward (the thesis, section 4.5, eq. for the steps/slope experiments)::
 
     r = w_fwd * v_fwd + w_up * v_up - w_ctrl * |u|^2 - w_contact * |clip(f_ext)|^2 + r_healthy
 
@@ -48,7 +48,7 @@ A curriculum level is such a dict, e.g. ``{"slope_deg": 18.0}``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import replace
 from typing import Any
 
 import gymnasium
@@ -56,10 +56,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from climb.config import REWARD_MODES, EnvConfig, invalid_option
 from climb.courses import Course, get_course
 from climb.terrain import CompiledCourse, compile_course
 
-REWARD_MODES = ("climb", "forward", "sparse")
+__all__ = ["REWARD_MODES", "RESET_OPTION_KEYS", "SPAWN_CLEARANCE", "ClimbAntEnv", "EnvConfig", "reward_terms"]
+
 _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
                  int(mujoco.mjtWarning.mjWARN_BADQVEL))
 #: Segment kinds whose surface is an inclined plane (spawn pitch, health check along its normal).
@@ -75,122 +77,21 @@ except ImportError:  # pragma: no cover - NumPy < 2
         return np.interp(x, xp, fp, left=left, right=right)
 
 
-def _err(name: str, value: Any, allowed: str) -> ValueError:
-    return ValueError(f"{name}={value!r} is invalid; allowed: {allowed}")
-
-
 def _check_slope(v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not -90.0 < v < 90.0:
-        raise ValueError(f"slope_deg={v!r} is outside the allowed range (-90, 90)")
+        raise ValueError(f"slope_deg: {v!r} is outside (-90, 90)")
     return float(v)
 
 
 def _check_start_x(x0: float, course: Course) -> None:
     if not -2.0 <= x0 < course.length:
-        raise ValueError(f"start_x={x0!r} is outside the allowed range [-2.0, {course.length:.3f}) of course "
-                         f"{course.name!r}")
+        raise ValueError(f"start_x: {x0!r} is outside [-2, {course.length:.3f}) of course {course.name!r}")
 
 
 def _check_friction(v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 10.0:
-        raise ValueError(f"friction={v!r} is outside the allowed range (0, 10]")
+        raise ValueError(f"friction: {v!r} is outside (0, 10]")
     return float(v)
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Every tunable of :class:`ClimbAntEnv` (all accepted as ``gymnasium.make`` kwargs)."""
-
-    reward_mode: str = "climb"
-    """"climb" (v_fwd + v_up, thesis 4.5-4.8), "forward" (v_fwd only, thesis 4.8) or "sparse"."""
-    forward_reward_weight: float = 1.0
-    """Weight of the torso velocity along +x (m/s)."""
-    up_reward_weight: float = 1.0
-    """Weight of the torso velocity along world z (m/s); unused in "forward" mode."""
-    ctrl_cost_weight: float = 0.5
-    """Weight of |action|^2 (thesis: 0.5)."""
-    contact_cost_weight: float = 0.5e-5
-    """Weight of |clip(cfrc_ext)|^2 (thesis: 0.5e-5)."""
-    contact_force_range: tuple[float, float] = (-1.0, 1.0)
-    """Clip range for cfrc_ext in the cost and the optional observation."""
-    healthy_reward: float = 1.0
-    """Alive bonus paid every step the Ant is healthy (thesis: 1.0)."""
-    success_reward: float = 0.0
-    """One-off bonus when the torso passes the end of the course."""
-    milestone_spacing: float = 1.0
-    """Sparse mode: metres of x progress between paid milestones, (0, 100]."""
-    milestone_reward: float = 1.0
-    """Sparse mode: reward per new milestone."""
-    healthy_height_range: tuple[float, float] = (0.2, 1.0)
-    """Allowed torso height above the local terrain (m; along the surface normal on slopes), thesis 4.4:
-    (0.2, 1.0)."""
-    terminate_when_unhealthy: bool = True
-    """End the episode when the torso height leaves healthy_height_range."""
-    terminate_on_torso_contact: bool = True
-    """End the episode when the torso geom touches anything (thesis 4.5-4.9)."""
-    max_airborne_steps: int = 0
-    """End the episode when more than this many consecutive steps have no foot contact; 0 disables (thesis
-    4.5). Counted from the first foot contact of the episode: the spawn drop before it is not jumping."""
-    n_terrain_samples: int = 5
-    """Number of terrain heights ahead in the observation, [0, 100]."""
-    terrain_sample_spacing: float = 0.5
-    """Spacing of the terrain samples ahead along x (m), (0, 10]."""
-    include_cfrc_ext_in_observation: bool = False
-    """Append the clipped cfrc_ext of the 13 bodies (78 values), as Ant-v5 can."""
-    reset_noise_scale: float = 0.1
-    """Uniform qpos noise / Gaussian qvel noise scale at reset, [0, 1] (Ant-v5: 0.1)."""
-    frame_skip: int = 5
-    """MuJoCo steps (0.01 s each) per env step, [1, 100]; dt = 0.01 * frame_skip."""
-    start_x: float | None = None
-    """Spawn x; None uses the course's spawn_x."""
-    width: int = 480
-    """Rendered image width (pixels), [16, 1280]."""
-    height: int = 360
-    """Rendered image height (pixels), [16, 960]."""
-    camera_distance: float = 4.5
-    """Tracking camera distance from the torso (m)."""
-    camera_elevation: float = -15.0
-    """Tracking camera elevation (degrees)."""
-    camera_azimuth: float = 90.0
-    """Tracking camera azimuth (degrees); 90 views the course from the side (-y)."""
-
-    def __post_init__(self) -> None:
-        if self.reward_mode not in REWARD_MODES:
-            raise _err("reward_mode", self.reward_mode, f"one of {REWARD_MODES}")
-        for name in ("forward_reward_weight", "up_reward_weight", "ctrl_cost_weight", "contact_cost_weight",
-                     "healthy_reward", "success_reward", "milestone_reward"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise _err(name, v, "a finite number in [0, inf)")
-        for name, lo, hi in (("milestone_spacing", 0.0, 100.0), ("terrain_sample_spacing", 0.0, 10.0)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not lo < v <= hi:
-                raise _err(name, v, f"({lo}, {hi}]")
-        for name in ("contact_force_range", "healthy_height_range"):
-            v = getattr(self, name)
-            if (not isinstance(v, (tuple, list)) or len(v) != 2
-                    or not all(isinstance(a, (int, float)) for a in v) or not v[0] < v[1]):
-                raise _err(name, v, "a pair (low, high) with low < high")
-            object.__setattr__(self, name, (float(v[0]), float(v[1])))
-        for name, lo, hi in (("max_airborne_steps", 0, 100000), ("n_terrain_samples", 0, 100),
-                             ("frame_skip", 1, 100), ("width", 16, 1280), ("height", 16, 960)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise _err(name, v, f"an integer in [{lo}, {hi}]")
-        if not 0.0 <= self.reset_noise_scale <= 1.0:
-            raise _err("reset_noise_scale", self.reset_noise_scale, "[0, 1]")
-        for name in ("terminate_when_unhealthy", "terminate_on_torso_contact",
-                     "include_cfrc_ext_in_observation"):
-            if not isinstance(getattr(self, name), bool):
-                raise _err(name, getattr(self, name), "True or False")
-
-    @classmethod
-    def from_kwargs(cls, kwargs: dict[str, Any]) -> EnvConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(kwargs) - known)
-        if unknown:
-            raise ValueError(f"unknown environment option(s) {unknown}; allowed: {sorted(known)}")
-        return cls(**kwargs)
 
 
 def reward_terms(cfg: EnvConfig, dx: float, dz: float, dt: float, action: np.ndarray,
@@ -239,7 +140,7 @@ class ClimbAntEnv(gymnasium.Env):
         super().__init__()
         self.cfg = EnvConfig.from_kwargs(kwargs)
         if render_mode not in (None, "rgb_array"):
-            raise _err("render_mode", render_mode, "None or 'rgb_array'")
+            raise invalid_option("render_mode", render_mode, "None or 'rgb_array'")
         self.render_mode = render_mode
         fps = int(round(1.0 / (0.01 * self.cfg.frame_skip)))
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": fps}
@@ -435,15 +336,14 @@ class ClimbAntEnv(gymnasium.Env):
         silently resets the state) ends the episode with ``info["unstable"]=True``, zero reward and a
         finite observation; nothing raises.
         """
-        d, m, qpos = self.data, self.model, self._qpos
+        d, m, qpos, cfg = self.data, self.model, self._qpos, self.cfg
         x_before, z_before = float(qpos[0]), float(qpos[2])
         a = np.asarray(action, dtype=np.float64)
         if not math.isfinite(float(np.dot(a.ravel(), a.ravel()))):
             # MuJoCo would zero the controls with a warning, but the control cost would be NaN/inf.
             return self._unstable_step(x_before, z_before)
         d.ctrl[:] = a
-        mujoco.mj_step(m, d, nstep=self.cfg.frame_skip)
-        cfg = self.cfg
+        mujoco.mj_step(m, d, nstep=cfg.frame_skip)
         need_cfrc = cfg.contact_cost_weight != 0.0 or cfg.include_cfrc_ext_in_observation
         if need_cfrc:
             # cfrc_ext is only filled by the RNE post-constraint pass (not part of mj_step).
@@ -451,9 +351,8 @@ class ClimbAntEnv(gymnasium.Env):
         x, z = float(qpos[0]), float(qpos[2])
         # A NaN/inf (or a huge value) anywhere makes these dot products non-finite: two cheap BLAS calls
         # instead of two isfinite passes.
-        unstable = (self._warning_count() != self._warn_count
-                    or not math.isfinite(float(np.dot(qpos, qpos)) + float(np.dot(self._qvel, self._qvel))))
-        if unstable:
+        if (self._warning_count() != self._warn_count
+                or not math.isfinite(float(np.dot(qpos, qpos)) + float(np.dot(self._qvel, self._qvel)))):
             return self._unstable_step(x_before, z_before)
 
         hs = self._heights(x)
@@ -461,32 +360,55 @@ class ClimbAntEnv(gymnasium.Env):
         seg = self._segment(x)
         above = (z - sfc) * (self._seg_cos[seg] if x >= 0.0 else 1.0)  # along the surface normal
         healthy = self._hrange[0] <= above <= self._hrange[1]
-        torso_contact = False
-        feet_contact = True
-        ncon = d.ncon
-        if ncon:
-            con = d.contact
-            g = con.geom
-            # A contact is active (exerts force) when dist < margin - gap; geoms at rest sit inside the
-            # 1 cm margin of ant.xml, at a small positive distance, so dist <= 0 would miss them.
-            touching = con.dist < con.includemargin
-            tg = self._torso_geom
-            torso_contact = bool(np.any(touching & ((g[:, 0] == tg) | (g[:, 1] == tg))))
-            if cfg.max_airborne_steps or not self._landed:
-                feet_contact = bool(np.any(touching[:, None] & np.isin(g, self._foot_geoms)))
-        else:
-            feet_contact = False
+        torso_contact, feet_contact = self._contacts()
+        self._track_feet(z, feet_contact)
+        terms = reward_terms(cfg, x - x_before, z - z_before, self._dt, a, d.cfrc_ext if need_cfrc else None,
+                             healthy, self._cfrc_buf)
+        success = x >= self._success_x
+        reward = self._reward(terms, x, z, success)
+        terminated = bool(success
+                          or (torso_contact and cfg.terminate_on_torso_contact)
+                          or (not healthy and cfg.terminate_when_unhealthy)
+                          or (cfg.max_airborne_steps and self._airborne > cfg.max_airborne_steps))
+        info = self._info_base(x, z, float(hs[0]), sfc, seg)
+        info.update(terms)
+        info["success"] = bool(success)
+        info["unstable"] = False
+        info["torso_contact"] = torso_contact
+        info["healthy"] = healthy
+        return self._obs(hs, sfc), float(reward), terminated, False, info
+
+    def _contacts(self) -> tuple[bool, bool]:
+        """(torso touches anything, a foot touches anything) for the current contacts."""
+        d = self.data
+        if not d.ncon:
+            return False, False
+        con = d.contact
+        g = con.geom
+        # A contact is active (exerts force) when dist < margin - gap; geoms at rest sit inside the
+        # 1 cm margin of ant.xml, at a small positive distance, so dist <= 0 would miss them.
+        touching = con.dist < con.includemargin
+        tg = self._torso_geom
+        torso_contact = bool(np.any(touching & ((g[:, 0] == tg) | (g[:, 1] == tg))))
+        feet_contact = True  # only looked at when the airborne rule or the landing needs it
+        if self.cfg.max_airborne_steps or not self._landed:
+            feet_contact = bool(np.any(touching[:, None] & np.isin(g, self._foot_geoms)))
+        return torso_contact, feet_contact
+
+    def _track_feet(self, z: float, feet_contact: bool) -> None:
+        """The landing after the spawn drop, then the count of steps without foot contact."""
         if not self._landed and feet_contact:
             # Touch-down after the spawn drop: from here the airborne rule applies and max_height counts
             # (the drop from the spawn height is not climbing).
             self._landed = True
             self._max_height = z
-        if cfg.max_airborne_steps and self._landed:
+        if self.cfg.max_airborne_steps and self._landed:
             self._airborne = 0 if feet_contact else self._airborne + 1
 
-        terms = reward_terms(cfg, x - x_before, z - z_before, self._dt, a, d.cfrc_ext if need_cfrc else None,
-                             healthy, self._cfrc_buf)
-        success = x >= self._success_x
+    def _reward(self, terms: dict[str, float], x: float, z: float, success: bool) -> float:
+        """This step's reward from the dense ``terms`` (or the sparse milestones, added to ``terms``);
+        updates the episode's max distance and height first."""
+        cfg = self.cfg
         progress = x - self._x_start
         if progress > self._max_distance:
             self._max_distance = progress
@@ -503,17 +425,7 @@ class ClimbAntEnv(gymnasium.Env):
                       + terms["reward_contact"] + terms["reward_healthy"])
         if success:
             reward += cfg.success_reward
-        terminated = bool(success
-                          or (torso_contact and cfg.terminate_on_torso_contact)
-                          or (not healthy and cfg.terminate_when_unhealthy)
-                          or (cfg.max_airborne_steps and self._airborne > cfg.max_airborne_steps))
-        info = self._info_base(x, z, float(hs[0]), sfc, seg)
-        info.update(terms)
-        info["success"] = bool(success)
-        info["unstable"] = False
-        info["torso_contact"] = torso_contact
-        info["healthy"] = healthy
-        return self._obs(hs, sfc), float(reward), terminated, False, info
+        return reward
 
     def _unstable_step(self, x_before: float, z_before: float):
         obs = np.nan_to_num(self._obs(), nan=0.0, posinf=0.0, neginf=0.0)

@@ -35,6 +35,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+
+from cluster.errors import CheckpointError
 
 __all__ = [
     "FORMAT_MARKER",
@@ -60,17 +63,12 @@ _NAME_RE = re.compile(r"^ckpt_(\d{6,})\.pt$")
 _PLAIN = (str, int, float, bool, bytes, type(None))
 
 
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, truncated, foreign, from a newer format, or the state cannot be stored."""
-
-
 # ------------------------------------------------------------------------------------------------
 # encoding to / from weights_only-safe containers
 # ------------------------------------------------------------------------------------------------
 
 
 def _encode(value: Any, where: str) -> Any:
-    import torch  # imported here, not at module level, so that `climb --help` does not pay for torch
 
     if isinstance(value, torch.Tensor):
         return value.detach().cpu()
@@ -226,9 +224,9 @@ def save_checkpoint(run_dir: str | Path, iteration: int, state: Mapping[str, Any
         CheckpointError: the state holds something that cannot be loaded with ``weights_only=True``.
     """
     if isinstance(iteration, bool) or not isinstance(iteration, (int, np.integer)) or iteration < 0:
-        raise ValueError(f"iteration: {iteration!r} is out of range [0, inf)")
+        raise ValueError(f"iteration: {iteration!r} is outside [0, inf)")
     if isinstance(keep, bool) or not isinstance(keep, int) or keep < 1:
-        raise ValueError(f"keep: {keep!r} is out of range [1, inf)")
+        raise ValueError(f"keep: {keep!r} is outside [1, inf)")
     if not isinstance(state, Mapping):
         raise ValueError(f"state: {type(state).__name__} must be a dict")
     iteration = int(iteration)
@@ -240,8 +238,6 @@ def save_checkpoint(run_dir: str | Path, iteration: int, state: Mapping[str, Any
         "created": created,
         "state": _encode(state, "state"),
     }
-    import torch
-
     final = checkpoint_path(run_dir, iteration)
     final.parent.mkdir(parents=True, exist_ok=True)
     _atomic_write(final, lambda f: torch.save(payload, f))
@@ -269,8 +265,6 @@ def save_checkpoint(run_dir: str | Path, iteration: int, state: Mapping[str, Any
 
 
 def _json_safe(value: Any) -> Any:
-    import torch
-
     if isinstance(value, Mapping):
         return {str(k): _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -316,8 +310,6 @@ def _sidecar_size_note(path: Path) -> str:
 
 
 def _read_payload(path: Path, mmap: bool = False) -> dict[str, Any]:
-    import torch
-
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... depending on damage

@@ -13,17 +13,27 @@ Subcommands::
 Invalid configs, overrides or checkpoints print one line ``climb: error: ...`` and exit with code 2
 (no traceback), before any Ray actor starts; so does any other ValueError (bad input found later, e.g.
 more workers than the cluster has CPUs). ``CLIMB_DEBUG=1`` shows the traceback instead.
+
+Each subcommand imports the modules it needs when it runs (the one place in the project that imports
+inside functions): ``climb --help`` and ``climb envs`` then start without loading torch and Ray,
+which take seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import yaml
+
+from climb.cli import register as register_env_commands
+from cluster.errors import CheckpointError, ConfigError, LearnerDiedError, WorkersLostError
 
 __all__ = ["build_parser", "main", "resolve_run_dir"]
 
@@ -70,15 +80,14 @@ def resolve_run_dir(cfg: Any, resume: str | None) -> tuple[Path, Path | None]:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    import yaml
-
+    from cluster.build import check_env
     from cluster.checkpoint import checkpoint_info
-    from cluster.config import check_env, check_transfer, config_to_dict, load_config
+    from cluster.config import config_to_dict, load_config
+    from cluster.driver import train
+    from cluster.transfer import prepare_transfer
 
     cfg = load_config(args.config, args.set)
-    check_env(cfg)  # env kwargs and the curriculum's level, checked here rather than inside an actor
+    check_env(cfg)  # env kwargs, the curriculum's level, the action space: here rather than inside an actor
     if args.logdir is not None:
         cfg = dataclasses.replace(cfg, logging=dataclasses.replace(cfg.logging, logdir=str(args.logdir)))
     run_dir, resume = resolve_run_dir(cfg, args.resume)
@@ -87,7 +96,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     else:
         # transfer.checkpoint: exists, same algorithm, same obs/action sizes, layer names exist. A resumed run
         # skips this: its own checkpoint holds the transferred weights, the source run may be gone.
-        check_transfer(cfg)
+        prepare_transfer(cfg)
     if resume is not None and args.logdir is not None:
         print(f"climb: note: --logdir is ignored with --resume (the run continues in {run_dir})",
               file=sys.stderr)
@@ -103,18 +112,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
             kept = run_dir / f"config.until-{stamp}-{n}.yaml"
         config_file.replace(kept)
     config_file.write_text(text)
-
-    from cluster.driver import train
-
     print(f"climb: run folder {run_dir}" + (f" (resuming {resume})" if resume else ""), flush=True)
     try:
         result = train(cfg, run_dir, resume=resume, address=address, progress=not args.no_progress)
-    except Exception as err:
-        # The driver's own fault errors (learner died, workers lost) carry an actionable message.
-        if type(err).__name__ in ("LearnerDiedError", "WorkersLostError"):
-            print(f"climb: error: {err}", file=sys.stderr)
-            return 1
-        raise
+    except (LearnerDiedError, WorkersLostError) as err:  # their messages say how to resume
+        print(f"climb: error: {err}", file=sys.stderr)
+        return 1
     _print_summary("train", result)
     # Ctrl-C / SIGTERM: the driver already wrote a checkpoint; 130 tells scripts the run is not finished
     return 130 if isinstance(result, dict) and result.get("interrupted") else 0
@@ -124,24 +127,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
 # eval
 # ------------------------------------------------------------------------------------------------
 
-_EVAL_KEYS = ("mean_return", "max_height", "max_distance", "success_rate")
-
-
 def _cmd_eval(args: argparse.Namespace) -> int:
     from cluster import evaluate as ev
 
     if args.episodes < 1:
-        raise _UsageError(f"--episodes: {args.episodes} is out of range [1, inf)")
+        raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")
     try:
         result = ev.evaluate(args.path, episodes=args.episodes, course=args.course, video=args.video,
                              seed=args.seed)
     except ValueError as err:  # bad --course for this run, ... (ConfigError is a ValueError too)
         raise _UsageError(str(err)) from None
-    report = getattr(ev, "format_report", None)
-    if report is not None:
-        print(report(result))
-    else:
-        _print_summary("eval", result, first=_EVAL_KEYS)
+    print(ev.format_report(result))
     return 0
 
 
@@ -180,24 +176,6 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------
 # parser
 # ------------------------------------------------------------------------------------------------
-
-
-def _add_env_commands(subparsers: argparse._SubParsersAction) -> None:
-    """``envs`` and ``preview`` come from climb.cli.register; if that is missing, say so when used."""
-    try:
-        from climb.cli import register
-    except ImportError as err:
-        reason = f"climb.cli is not available ({err})"
-
-        def unavailable(args: argparse.Namespace) -> int:
-            raise _UsageError(f"{args.command}: {reason}")
-
-        for name in ("envs", "preview"):
-            p = subparsers.add_parser(name, help=f"(unavailable: {reason})")
-            p.add_argument("rest", nargs=argparse.REMAINDER)
-            p.set_defaults(func=unavailable)
-        return
-    register(subparsers)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -240,15 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-wait", action="store_true", help="return after submitting instead of following logs")
     p.set_defaults(func=_cmd_submit)
 
-    _add_env_commands(sub)
+    register_env_commands(sub)  # envs, preview
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (0 ok, 1 failure, 2 usage/validation error, 130 interrupted)."""
-    from cluster.checkpoint import CheckpointError
-    from cluster.config import ConfigError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

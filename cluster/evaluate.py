@@ -11,7 +11,7 @@
 4. optionally renders them (``render_mode="rgb_array"``; headless through ``MUJOCO_GL=egl``) to an mp4.
 
 Climbing statistics come from the env's ``info`` (climb envs: ``max_height``, ``max_distance``,
-``success``; seed 001 section 4.8). For other envs (Hopper, Ant-v5) the height is the torso z and the
+``success``; the thesis, section 4.8). For other envs (Hopper, Ant-v5) the height is the torso z and the
 distance the ``x_position`` reported in ``info``, where available, and success is reported as NaN.
 """
 
@@ -25,27 +25,28 @@ from typing import Any
 
 import numpy as np
 
+from algos import seeding
+from climb.courses import PRESETS
+from cluster.build import env_spaces, learner_spec, make_algorithm, make_env, make_worker_policy
+from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+from cluster.config import config_from_dict
+from cluster.video import write_mp4
+from curricula.factory import make_curriculum
+
 #: Frame size of the videos: small enough to render quickly with software EGL, big enough to watch.
 VIDEO_WIDTH, VIDEO_HEIGHT = 480, 360
 #: Upper bound on rendered frames per evaluation video (about 100 s at 20 fps).
 MAX_VIDEO_FRAMES = 2000
 
 
-def _policy_from_weights(cfg, weights: dict, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
-                         seed: int = 0):
+def _policy_from_weights(cfg, weights: dict):
     """The worker-side policy of the run's algorithm with ``weights`` loaded."""
-    from cluster.actors import WorkerSpec, _make_policy
-
-    spec = WorkerSpec(env_id=cfg.env.id, algo=cfg.algo.name, algo_config=cfg.algo.config)
-    policy = _make_policy(spec, obs_dim, act_dim, low, high, seed=seed)
-    policy.load_weights({k: np.array(v) for k, v in weights.items()})  # writable copies (Ray's are read-only)
-    return policy
+    spaces = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
+    return make_worker_policy(cfg.algo.name, cfg.algo.config, spaces, weights=weights)
 
 
 def _make_eval_env(cfg, render: bool, width: int = VIDEO_WIDTH, height: int = VIDEO_HEIGHT):
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from cluster.config import make_env
-
     extra: dict[str, Any] = {}
     if render:
         extra = {"render_mode": "rgb_array", "width": width, "height": height}
@@ -121,22 +122,6 @@ def run_episodes(cfg, policy, episodes: int, seed: int, reset_options: dict | No
     return stats, (np.stack(frames) if frames else None)
 
 
-def write_mp4(frames: np.ndarray, path: str | Path, fps: float) -> Path:
-    """Write uint8 frames (T, H, W, 3) as H.264 mp4 (even frame sizes, as the codec needs)."""
-    import imageio.v2 as imageio
-
-    frames = np.asarray(frames, dtype=np.uint8)
-    if frames.ndim != 4 or frames.shape[-1] != 3:
-        raise ValueError(f"frames: shape {frames.shape} must be (T, H, W, 3)")
-    pad_h, pad_w = frames.shape[1] % 2, frames.shape[2] % 2
-    if pad_h or pad_w:
-        frames = np.pad(frames, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)), mode="edge")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimwrite(path, list(frames), fps=fps, macro_block_size=1)
-    return path
-
-
 def _nanmean(values: list[float]) -> float:
     arr = np.asarray(values, dtype=np.float64)
     arr = arr[np.isfinite(arr)]
@@ -145,21 +130,13 @@ def _nanmean(values: list[float]) -> float:
 
 def load_policy(path: str | Path):
     """``(cfg, policy, state)`` from a checkpoint file or run folder (its newest checkpoint)."""
-    from cluster.actors import LearnerSpec, env_spaces, make_algorithm
-    from cluster.checkpoint import CheckpointError, load_checkpoint
-    from cluster.config import config_from_dict
-
     state = load_checkpoint(path)
     if "config" not in state or "learner" not in state:
         raise CheckpointError(f"{path}: not a training checkpoint (needs 'config' and 'learner' entries)")
     cfg = config_from_dict(state["config"])
-    obs_dim, act_dim, low, high = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
-    spec = LearnerSpec(algo=cfg.algo.name, algo_config=cfg.algo.config, obs_dim=obs_dim, act_dim=act_dim,
-                       action_low=tuple(map(float, low)), action_high=tuple(map(float, high)))
-    algo = make_algorithm(spec, device="cpu")
+    algo = make_algorithm(learner_spec(cfg, env_spaces(cfg.env.id, dict(cfg.env.kwargs))), device="cpu")
     algo.load_state_dict(state["learner"]["algo"])
-    policy = _policy_from_weights(cfg, algo.policy_weights(), obs_dim, act_dim, low, high)
-    return cfg, policy, state
+    return cfg, _policy_from_weights(cfg, algo.policy_weights()), state
 
 
 def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, video: str | Path | None = None,
@@ -181,27 +158,14 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
         "unstable_episodes", "video" (path or None), "checkpoint", "course", "per_episode"}``.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes: {episodes!r} is out of range [1, inf)")
-    from cluster.checkpoint import latest_checkpoint
-    from curricula.factory import make_curriculum
-
+        raise ValueError(f"episodes: {episodes!r} is outside [1, inf)")
     cfg, policy, state = load_policy(path)
-    options: dict[str, Any] = {}
-    curriculum = make_curriculum(cfg.curriculum.kind, cfg.curriculum.options, cfg.curriculum.params)
-    try:
-        curriculum.load_state_dict(state["curriculum"])
-    except (KeyError, ValueError) as err:
-        warnings.warn(f"the checkpoint's curriculum state does not load ({err}); evaluating at the config's "
-                      "starting level", stacklevel=2)
-    options.update(curriculum.level_for(0))
+    options = course_options(course) if course is not None else _saved_level(cfg, state)
     if course is not None:
         if not cfg.env.id.startswith("climb/"):
             raise ValueError(f"course: {course!r} needs a climb/... env, but the run trained on {cfg.env.id}")
-        from climb.courses import PRESETS
-
         if course not in PRESETS:
             raise ValueError(f"course: {course!r} is not one of {', '.join(sorted(PRESETS))}")
-        options = course_options(course)
     per_episode, frames = run_episodes(cfg, policy, episodes, seed, options, render=video is not None)
     video_path = None
     if video is not None and frames is not None:
@@ -209,33 +173,49 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
         fps = float(env.metadata.get("render_fps") or round(1.0 / env.unwrapped.dt))
         env.close()
         video_path = str(write_mp4(frames, video, fps))
-    returns = [e["return"] for e in per_episode]
     ckpt = Path(path)
     if ckpt.is_dir():
         ckpt = latest_checkpoint(ckpt) or ckpt
+    return {"episodes": episodes, **_summarise(per_episode), "video": video_path, "checkpoint": str(ckpt),
+            "course": course, "per_episode": per_episode}
+
+
+def _saved_level(cfg, state: dict) -> dict[str, Any]:
+    """The level the checkpoint's curriculum hands env 0 (the config's first level if it does not load)."""
+    curriculum = make_curriculum(cfg.curriculum.kind, cfg.curriculum.options, cfg.curriculum.params)
+    try:
+        curriculum.load_state_dict(state["curriculum"])
+    except (KeyError, ValueError) as err:
+        warnings.warn(f"the checkpoint's curriculum state does not load ({err}); evaluating at the config's "
+                      "starting level", stacklevel=3)
+    return curriculum.level_for(0)
+
+
+def _best(values: list[float]) -> float:
+    return float(np.nanmax(values)) if any(math.isfinite(v) for v in values) else float("nan")
+
+
+def _summarise(per_episode: list[dict]) -> dict[str, float]:
+    returns = [e["return"] for e in per_episode]
+    heights = [e["max_height"] for e in per_episode]
+    distances = [e["max_distance"] for e in per_episode]
     return {
-        "episodes": episodes,
         "mean_return": float(np.mean(returns)),
         "std_return": float(np.std(returns)),
         "mean_length": float(np.mean([e["length"] for e in per_episode])),
-        "max_height": _nanmean([e["max_height"] for e in per_episode]),
-        "best_max_height": float(np.nanmax([e["max_height"] for e in per_episode]))
-        if any(math.isfinite(e["max_height"]) for e in per_episode) else float("nan"),
-        "max_distance": _nanmean([e["max_distance"] for e in per_episode]),
-        "best_max_distance": float(np.nanmax([e["max_distance"] for e in per_episode]))
-        if any(math.isfinite(e["max_distance"]) for e in per_episode) else float("nan"),
+        "max_height": _nanmean(heights),
+        "best_max_height": _best(heights),
+        "max_distance": _nanmean(distances),
+        "best_max_distance": _best(distances),
         "success_rate": _nanmean([e["success"] for e in per_episode]),
         "unstable_episodes": int(sum(e["unstable"] for e in per_episode)),
-        "video": video_path,
-        "checkpoint": str(ckpt),
-        "course": course,
-        "per_episode": per_episode,
     }
 
 
-#: Offset of the evaluation seeds from ``train.seed``. Training envs use ``train.seed + i`` plus
-#: ``1_000_003`` per resume that could not restore their generators: far below it.
-EVAL_SEED_OFFSET = 2**40
+def eval_seed(seed: int) -> int:
+    """Reset seed of the first evaluation episode (episode e: ``+ e``): a named stream of ``train.seed``,
+    far from every training env's seed (``algos.seeding``)."""
+    return seeding.int_seed(seed, seeding.EVALUATION)
 
 
 def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = None) -> dict[str, float]:
@@ -244,11 +224,8 @@ def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = Non
     Keys: ``return``, ``length``, ``max_height``, ``max_distance`` and, for envs that report it,
     ``success`` (NaN entries are left out of each mean; a key whose values are all NaN is omitted).
     """
-    from cluster.actors import env_spaces
-
-    obs_dim, act_dim, low, high = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
-    policy = _policy_from_weights(cfg, weights, obs_dim, act_dim, low, high)
-    stats, _ = run_episodes(cfg, policy, episodes, cfg.train.seed + EVAL_SEED_OFFSET, level)
+    policy = _policy_from_weights(cfg, weights)
+    stats, _ = run_episodes(cfg, policy, episodes, eval_seed(cfg.train.seed), level)
     out = {}
     for key in ("return", "length", "max_height", "max_distance", "success"):
         value = _nanmean([float(s[key]) for s in stats])
@@ -260,10 +237,7 @@ def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = Non
 def record_policy_video(cfg, weights: dict, steps: int, seed: int, level: dict | None = None,
                         width: int = 320, height: int = 240) -> np.ndarray | None:
     """Frames (T, H, W, 3) of one deterministic rollout of ``weights``, for the driver's periodic videos."""
-    from cluster.actors import env_spaces
-
-    obs_dim, act_dim, low, high = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
-    policy = _policy_from_weights(cfg, weights, obs_dim, act_dim, low, high)
+    policy = _policy_from_weights(cfg, weights)
     _, frames = run_episodes(cfg, policy, 1, seed, level, render=True, max_frames=steps, max_steps=steps,
                              width=width, height=height)
     return frames

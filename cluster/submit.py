@@ -27,6 +27,12 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+from ray.job_submission import JobSubmissionClient
+
+from cluster.build import check_env
+from cluster.config import load_config
+from cluster.errors import ConfigError
+
 __all__ = [
     "DEFAULT_EXCLUDES",
     "TERMINAL_STATES",
@@ -93,8 +99,6 @@ def train_entrypoint(config: str, overrides: Sequence[str] = (), logdir: str | N
 
 
 def _client(address: str):
-    from ray.job_submission import JobSubmissionClient
-
     try:
         return JobSubmissionClient(address)
     except Exception as err:  # ConnectionError, RuntimeError, ... depending on what is (not) listening
@@ -133,8 +137,6 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
         ConfigError: also when the config file is not inside the working dir.
         ConnectionError: nothing answers at ``address``.
     """
-    from cluster.config import ConfigError, check_env, load_config
-
     cfg = load_config(config_path, overrides)
     check_env(cfg)  # fail here, not after the upload
     checkpoint = cfg.transfer.checkpoint

@@ -12,7 +12,7 @@ from __future__ import annotations
 EPISODIC_RETURN = "charts/episodic_return"
 EPISODIC_LENGTH = "charts/episodic_length"
 MAX_HEIGHT = "charts/max_height"
-"""Highest torso height reached in the episode (m), the thesis' main climbing metric (seed 001, 4.8)."""
+"""Highest torso height reached in the episode (m), the thesis' main climbing metric (section 4.8)."""
 MAX_DISTANCE = "charts/max_distance"
 """Furthest progress along the course (m)."""
 SUCCESS_RATE = "charts/success_rate"
@@ -58,12 +58,21 @@ EVAL_STAT_TAGS: dict[str, str] = {
 """Evaluation episode-stat key (cluster.evaluate.run_episodes) -> tag of its mean."""
 EVAL_VIDEO_FRAME = "eval/video_frame"
 """A still frame of the latest evaluation video (the mp4 itself is written to run_dir/videos)."""
+EVAL_VIDEO_PATH = "eval/video_path"
+"""The path of that mp4 (TensorBoard's TEXT tab)."""
 
 # Text.
 CONFIG_TEXT = "config"
 """The experiment config as YAML text (TensorBoard's TEXT tab)."""
 
+# What the algorithm's update() returns.
 LOSSES_PREFIX = "losses/"
+LEARNER_PREFIX = "learner/"
+LEARNER_COUNTERS = frozenset({"buffer_size", "exploration_buffer_size", "grad_steps"})
+"""Metrics of ``update()`` that count things rather than measure learning: logged under ``learner/``."""
+UPDATE_TIME = "learner/update_time"
+"""Key of the learner's seconds in the metrics dict a ``Learner`` call returns; the driver takes it out
+and logs the iteration's total as ``perf/learner_update_sec``."""
 
 
 def loss_tag(metric: str) -> str:
@@ -71,6 +80,12 @@ def loss_tag(metric: str) -> str:
     if not isinstance(metric, str) or not metric:
         raise ValueError(f"metric: {metric!r} must be a non-empty string")
     return metric if metric.startswith(LOSSES_PREFIX) else LOSSES_PREFIX + metric
+
+
+def metric_tag(metric: str) -> str:
+    """Tag of one ``update()`` metric: a counter (:data:`LEARNER_COUNTERS`) under ``learner/``, the rest
+    under ``losses/`` (``"kl"`` -> ``"losses/kl"``, ``"buffer_size"`` -> ``"learner/buffer_size"``)."""
+    return LEARNER_PREFIX + metric if metric in LEARNER_COUNTERS else loss_tag(metric)
 
 
 SCALAR_TAGS: tuple[str, ...] = (

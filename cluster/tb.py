@@ -20,8 +20,11 @@ from typing import Any
 
 import numpy as np
 import yaml
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from torch.utils.tensorboard import SummaryWriter
 
 from cluster import tags
+from cluster.video import check_frames, write_mp4
 
 __all__ = ["TBLogger", "episode_means", "read_scalars", "read_text"]
 
@@ -60,12 +63,10 @@ class TBLogger:
     """
 
     def __init__(self, run_dir: str | Path, purge_step: int | None = None, flush_secs: int = 10) -> None:
-        from torch.utils.tensorboard import SummaryWriter
-
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if purge_step is not None and (isinstance(purge_step, bool) or purge_step < 0):
-            raise ValueError(f"purge_step: {purge_step!r} is out of range [0, inf)")
+            raise ValueError(f"purge_step: {purge_step!r} is outside [0, inf)")
         self._writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step, flush_secs=flush_secs)
 
     # scalars ------------------------------------------------------------------------------------
@@ -82,9 +83,9 @@ class TBLogger:
             self.scalar(tag, value, step)
 
     def metrics(self, metrics: Mapping[str, float], step: int) -> None:
-        """The algorithm's ``update()`` metrics under ``losses/<name>``."""
+        """The algorithm's ``update()`` metrics: ``losses/<name>``, counters under ``learner/<name>``."""
         for name, value in metrics.items():
-            self.scalar(tags.loss_tag(name), value, step)
+            self.scalar(tags.metric_tag(name), value, step)
 
     def episodes(self, episode_stats: Iterable[Mapping[str, Any]], step: int) -> dict[str, float]:
         """Means of the finished episodes' statistics under ``charts/``; returns what was logged."""
@@ -115,24 +116,10 @@ class TBLogger:
         Returns:
             The mp4 path.
         """
-        frames = np.asarray(frames)
-        if frames.ndim != 4 or frames.shape[-1] != 3 or frames.shape[0] < 1:
-            raise ValueError(f"frames: shape {frames.shape} must be (T, H, W, 3) with T >= 1")
-        if frames.dtype != np.uint8:
-            raise ValueError(f"frames: dtype {frames.dtype} must be uint8")
-        import imageio.v2 as imageio
-
-        # H.264 needs even frame sizes: pad odd ones by repeating the last row / column
-        pad_h, pad_w = frames.shape[1] % 2, frames.shape[2] % 2
-        if pad_h or pad_w:
-            frames = np.pad(frames, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)), mode="edge")
-        folder = self.run_dir / "videos"
-        folder.mkdir(exist_ok=True)
-        path = folder / (name or f"step_{int(step):09d}.mp4")
-        # macro_block_size=1: no resizing to multiples of 16 (and no warning about it)
-        imageio.mimwrite(path, list(frames), fps=fps, macro_block_size=1)
+        frames = check_frames(frames)
+        path = write_mp4(frames, self.run_dir / "videos" / (name or f"step_{int(step):09d}.mp4"), fps)
         self._writer.add_image(tags.EVAL_VIDEO_FRAME, frames[len(frames) // 2], int(step), dataformats="HWC")
-        self.text("eval/video_path", str(path), step)
+        self.text(tags.EVAL_VIDEO_PATH, str(path), step)
         return path
 
     # lifecycle ----------------------------------------------------------------------------------
@@ -151,8 +138,6 @@ class TBLogger:
 
 
 def _accumulator(run_dir: str | Path):
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "tensors": 0, "images": 0})
     acc.Reload()
     return acc

@@ -24,7 +24,8 @@ algo:
 
 exploration:
   kind: gaussian
-  gaussian_sigma: 0.1
+  gaussian:
+    sigma: 0.1
 
 workers:
   num_workers: 2

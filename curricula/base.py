@@ -7,7 +7,7 @@ rebuilds an environment process. Curricula are pure Python (no torch, no Ray) so
 in milliseconds and checkpointed as plain containers.
 
 The curriculum-learning idea follows Bengio et al., "Curriculum Learning" (ICML 2009); the thesis
-(seed 001, section 4.8) builds the schedule into one course of increasingly steep slopes instead.
+(section 4.8) builds the schedule into one course of increasingly steep slopes instead.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class Curriculum(abc.ABC):
     def levels(self, num_envs: int) -> list[dict[str, Any]]:
         """``[level_for(i) for i in range(num_envs)]``."""
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs: {num_envs!r} is out of range [1, inf)")
+            raise ValueError(f"num_envs: {num_envs!r} is outside [1, inf)")
         return [self.level_for(i) for i in range(num_envs)]
 
     @property
@@ -63,5 +63,5 @@ class Curriculum(abc.ABC):
 def check_env_index(env_index: Any) -> int:
     """Validate an env index for :meth:`Curriculum.level_for` (shared by implementations)."""
     if not isinstance(env_index, int) or isinstance(env_index, bool) or env_index < 0:
-        raise ValueError(f"env_index: {env_index!r} is out of range [0, inf)")
+        raise ValueError(f"env_index: {env_index!r} is outside [0, inf)")
     return env_index

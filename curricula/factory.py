@@ -1,7 +1,7 @@
 """Curriculum kinds by name, for the config's ``curriculum`` section.
 
 ``KINDS`` maps a kind to ``"module:Class"``; classes are imported lazily so that adding a scheduler
-(the curriculum issue) is one line here. Each class is constructed as ``Class(options, **params)``.
+is one line here. Each class is constructed as ``Class(options, **params)``.
 """
 
 from __future__ import annotations

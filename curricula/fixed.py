@@ -11,7 +11,7 @@ from curricula.base import Curriculum, check_env_index
 
 class FixedLevel(Curriculum):
     """Always the same level, e.g. ``FixedLevel({"slope_deg": 9.0})`` for the thesis' 9 degree slope
-    (seed 001, section 4.6). ``FixedLevel({})`` leaves every env on its own defaults.
+    (the thesis, section 4.6). ``FixedLevel({})`` leaves every env on its own defaults.
 
     Args:
         options: the env reset-options dict handed out for every env.

@@ -211,7 +211,8 @@ def test_frozen_layers_bitwise_unchanged_after_many_updates():
     src = DDPG(3, 2, LOW, HIGH, _cfg(), seed=0)
     src.update(_batch(20, 2))
     dst = DDPG(3, 2, LOW, HIGH, _cfg(critic_weight_decay=1e-2, actor_lr=1e-2, critic_lr=1e-2), seed=5)
-    frozen = dst.load_pretrained(src.state_dict(), freeze=["actor.net.trunk", "critic.net.trunk.0"])
+    frozen = dst.load_pretrained(src.state_dict(), freeze=["actor.net.trunk", "critic.net.trunk.0"],
+                                 residual=True)
     assert "actor.net.trunk.0.weight" in frozen and "critic.net.trunk.0.bias" in frozen
     assert "critic.net.trunk.2.weight" not in frozen
     obs = np.random.default_rng(2).standard_normal((10, 3)).astype(np.float32)
@@ -240,8 +241,8 @@ def test_frozen_layers_bitwise_unchanged_after_many_updates():
 def test_transfer_keeps_observation_statistics_fixed_when_layers_are_frozen():
     src = DDPG(3, 2, LOW, HIGH, _cfg(normalize_observations=True), seed=0)
     src.update(_batch(20, 2))
-    for kw, fixed in (({"freeze": ["actor.net.trunk"]}, True), ({}, False),
-                      ({"freeze": ["actor.net.trunk"], "freeze_normalizer": False}, False)):
+    for kw, fixed in (({"freeze": ["actor.net.trunk"], "residual": True}, True), ({}, False),
+                      ({"freeze": ["actor.net.trunk"], "residual": True, "freeze_normalizer": False}, False)):
         dst = DDPG(3, 2, LOW, HIGH, _cfg(normalize_observations=True), seed=1)
         dst.load_pretrained(src.state_dict(), **kw)
         mean0 = dst.obs_norm.mean.copy()
@@ -252,7 +253,7 @@ def test_transfer_keeps_observation_statistics_fixed_when_layers_are_frozen():
 def test_transfer_state_round_trip_keeps_structure_and_freezing():
     src = DDPG(3, 2, LOW, HIGH, _cfg(), seed=0)
     dst = DDPG(3, 2, LOW, HIGH, _cfg(), seed=1)
-    dst.load_pretrained(src.state_dict(), freeze=["actor.net.trunk"])
+    dst.load_pretrained(src.state_dict(), freeze=["actor.net.trunk"], residual=True)
     dst.update(_batch(10, 2))
     fresh = DDPG(3, 2, LOW, HIGH, _cfg(), seed=2)
     fresh.load_state_dict(copy.deepcopy(dst.state_dict()))
@@ -270,7 +271,7 @@ def test_transfer_size_mismatch_names_both_sizes():
     with pytest.raises(ValueError, match="action size 3 .* action size 2"):
         dst.load_pretrained(src_a.state_dict())
     with pytest.raises(ValueError, match="matches no parameter"):
-        dst.load_pretrained(DDPG(3, 2, LOW, HIGH, _cfg()).state_dict(), freeze=["actor.nope"])
+        dst.load_pretrained(DDPG(3, 2, LOW, HIGH, _cfg()).state_dict(), freeze=["actor.nope"], residual=True)
 
 
 # --- config
@@ -290,7 +291,7 @@ def test_collector_polyrl_ddpg_on_reacher_routes_exploratory_transitions():
     low, high = env.action_space.low, env.action_space.high
     obs_dim = env.observation_space.shape[0]
     algo = DDPG(obs_dim, 2, low, high, _cfg(exploration_buffer="separate", learning_starts=50), seed=0)
-    expl = make_exploration(ExplorationConfig(kind="polyrl", polyrl_bond_length=0.2, polyrl_restart_prob=0.1),
+    expl = make_exploration(ExplorationConfig(kind="polyrl", polyrl=dict(bond_length=0.2, restart_prob=0.1)),
                             2, low, high, seed=0)
     col = Collector([lambda: gym.make("Reacher-v5")] * 2, algo.make_policy(), expl, seed=0)
     batch, _ = col.collect(60)
@@ -311,7 +312,7 @@ def test_ddpg_learns_pendulum():
     env = gym.make("Pendulum-v1")
     low, high = env.action_space.low, env.action_space.high
     algo = DDPG(3, 1, low, high, cfg, seed=0)
-    expl = make_exploration(ExplorationConfig(kind="gaussian", gaussian_sigma=0.2, warmup_steps=1000),
+    expl = make_exploration(ExplorationConfig(kind="gaussian", gaussian={"sigma": 0.2}, warmup_steps=1000),
                             1, low, high, seed=0)
     col = Collector([lambda: gym.make("Pendulum-v1")], algo.make_policy(), expl, seed=0)
     for _ in range(8000 // 200):

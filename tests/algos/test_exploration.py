@@ -1,22 +1,29 @@
-"""Exploration strategies: statistics of the PolyRL chain, box safety, seeding, state round trips."""
+"""Exploration strategies: statistics of the PolyRL chain, box safety, seeding, state round trips, and
+the per-kind configs (validation messages, renamed keys, unused sections)."""
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from algos.config import ExplorationConfig
+from algos import seeding
+from algos.config import ExplorationConfig, GaussianNoiseConfig, OUNoiseConfig, PolyRLConfig
 from algos.exploration import (
+    Exploration,
     GaussianExploration,
     NoExploration,
     OUExploration,
+    UniformWarmup,
+    make_exploration,
+)
+from algos.polyrl import (
     PolyRLExploration,
     chain_gyration_factor,
     effective_persistence_length,
-    make_exploration,
     rotate_in_random_plane,
 )
 
@@ -32,7 +39,7 @@ def _run_chain(dim: int, steps: int, seed: int = 0, **kw) -> tuple[np.ndarray, P
     params = dict(bond_length=0.002, persistence_length=0.02, sigma=0.0, epsilon=1.0, restart_prob=0.0,
                   on_exit="restart")
     params.update(kw)
-    e = PolyRLExploration(1, -np.ones(dim), np.ones(dim), seed=seed, **params)
+    e = PolyRLExploration(1, -np.ones(dim), np.ones(dim), PolyRLConfig(**params), seed=seed)
     e.reset(0)
     out = np.empty((steps, dim))
     zero = np.zeros((1, dim))
@@ -128,13 +135,15 @@ def test_chain_mean_cosine_and_persistence_length(dim):
     # sigma = 0: every consecutive cosine is exactly cos(theta_bar) = exp(-b/L_p); the long-range decay of
     # the bond correlation <u_i . u_{i+k}> = exp(-k b / L_p) gives L_p back.
     b, lp = 0.002, 0.02
-    acts, e = _run_chain(dim, 20_000, seed=dim, bond_length=b, persistence_length=lp)
-    assert e.exits_box[0] == 0 and e.chains_started[0] == 1
-    u = _unit_bonds(acts)
-    mean_cos = np.mean(np.sum(u[1:] * u[:-1], axis=1))
+    # The 2-D estimate of L_p is noisier (std about 3% of L_p over seeds at 20k steps, 1.3% at 80k).
+    steps = 80_000 if dim == 2 else 20_000
+    acts, e = _run_chain(dim, steps, seed=dim, bond_length=b, persistence_length=lp)
+    # A chain that leaves the box restarts (a jump, not a bond): only bond pairs inside one chain count.
+    assert e.chains_started[0] == e.exits_box[0] + 1
+    mean_cos = _lag_correlations(acts, e.chain_id, [1])[0]
     assert mean_cos == pytest.approx(math.exp(-b / lp), rel=0.05)
     lags = np.arange(1, 16)
-    corr = np.array([np.mean(np.sum(u[k:] * u[:-k], axis=1)) for k in lags])
+    corr = _lag_correlations(acts, e.chain_id, lags)
     slope = np.sum(lags * np.log(corr)) / np.sum(lags * lags)  # least squares through the origin
     assert -b / slope == pytest.approx(lp, rel=0.05)
 
@@ -165,9 +174,9 @@ def test_bond_length_is_exact():
 
 
 def test_compensation_rejects_too_large_sigma():
-    with pytest.raises(ValueError, match="sigma"):
-        PolyRLExploration(1, -np.ones(2), np.ones(2), bond_length=0.01, persistence_length=1.0, sigma=0.5,
-                          compensate_sigma=True)
+    message = r"^sigma: 0.5 is too large for compensate_sigma: need sigma\^2 / 2 <= "
+    with pytest.raises(ValueError, match=message + r"bond_length / persistence_length = 0.01$"):
+        PolyRLConfig(bond_length=0.01, persistence_length=1.0, sigma=0.5, compensate_sigma=True)
 
 
 # --- box and seeds
@@ -192,13 +201,14 @@ def _drive(expl, steps: int, seed: int = 0, obs_dim: int = 5, reset_every: int =
 
 
 def _all_kinds(num_envs=3, seed=0):
+    chain = PolyRLConfig(bond_length=0.3, persistence_length=2.0, sigma=0.2)
     return [
         NoExploration(num_envs, LOW8, HIGH8, seed),
-        GaussianExploration(num_envs, LOW8, HIGH8, seed, sigma=0.5),
-        OUExploration(num_envs, LOW8, HIGH8, seed, theta=0.15, sigma=0.3),
-        PolyRLExploration(num_envs, LOW8, HIGH8, seed, bond_length=0.3, persistence_length=2.0, sigma=0.2),
-        PolyRLExploration(num_envs, LOW8, HIGH8, seed, bond_length=0.3, persistence_length=2.0, sigma=0.2,
-                          on_exit="policy", start="uniform", restart_prob=0.2),
+        GaussianExploration(num_envs, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.5), seed),
+        OUExploration(num_envs, LOW8, HIGH8, OUNoiseConfig(theta=0.15, sigma=0.3), seed),
+        PolyRLExploration(num_envs, LOW8, HIGH8, chain, seed),
+        PolyRLExploration(num_envs, LOW8, HIGH8, dataclasses.replace(chain, on_exit="policy", start="uniform",
+                                                                     restart_prob=0.2), seed),
     ]
 
 
@@ -222,8 +232,9 @@ def test_same_seed_same_actions_other_seed_other_actions(idx):
 
 
 def test_env_streams_do_not_depend_on_the_number_of_envs():
-    one = PolyRLExploration(1, LOW8, HIGH8, seed=4, bond_length=0.2, sigma=0.1)
-    three = PolyRLExploration(3, LOW8, HIGH8, seed=4, bond_length=0.2, sigma=0.1)
+    cfg = PolyRLConfig(bond_length=0.2, sigma=0.1)
+    one = PolyRLExploration(1, LOW8, HIGH8, cfg, seed=4)
+    three = PolyRLExploration(3, LOW8, HIGH8, cfg, seed=4)
     one.reset(0)
     for i in range(3):
         three.reset(i)
@@ -255,7 +266,7 @@ def test_load_state_dict_rejects_other_kind_or_size():
 
 # --- PolyRL control flow
 def test_chain_starts_at_episode_start_from_the_policy_action():
-    e = PolyRLExploration(2, -np.ones(3), np.ones(3), seed=0, bond_length=0.05)
+    e = PolyRLExploration(2, -np.ones(3), np.ones(3), PolyRLConfig(bond_length=0.05), seed=0)
     for i in range(2):
         e.reset(i)
     pa = np.array([[0.1, 0.2, -0.3], [0.0, 0.5, 0.5]])
@@ -268,8 +279,9 @@ def test_chain_starts_at_episode_start_from_the_policy_action():
 
 
 def test_leaving_the_box_hands_over_to_the_policy():
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), seed=0, bond_length=0.5, persistence_length=100.0,
-                          sigma=0.0, on_exit="policy", restart_prob=0.0)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.5, persistence_length=100.0,
+                                                                   sigma=0.0, on_exit="policy",
+                                                                   restart_prob=0.0), seed=0)
     e.reset(0)
     pa = np.array([[0.3, -0.2]])
     flags = []
@@ -284,8 +296,9 @@ def test_leaving_the_box_hands_over_to_the_policy():
 
 
 def test_leaving_the_box_restarts_the_chain():
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), seed=0, bond_length=0.5, persistence_length=100.0,
-                          sigma=0.0, on_exit="restart", restart_prob=0.0)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.5, persistence_length=100.0,
+                                                                   sigma=0.0, on_exit="restart",
+                                                                   restart_prob=0.0), seed=0)
     e.reset(0)
     for _ in range(50):
         e.action(np.zeros((1, 2)))
@@ -295,8 +308,9 @@ def test_leaving_the_box_restarts_the_chain():
 
 def test_gyration_check_stops_a_stuck_trajectory():
     # States oscillating between two points are far more compact than a random walk: the check must fail.
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), seed=0, bond_length=0.01, persistence_length=0.1,
-                          epsilon=0.9, min_check_states=5, restart_prob=0.0)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.01, persistence_length=0.1,
+                                                                   epsilon=0.9, min_check_states=5,
+                                                                   restart_prob=0.0), seed=0)
     e.reset(0)
     flags = []
     for t in range(30):
@@ -308,8 +322,9 @@ def test_gyration_check_stops_a_stuck_trajectory():
 
 def test_gyration_check_lets_a_persistent_trajectory_continue():
     # States that follow the action chain itself (s_t = A_{t-1}) spread exactly like the model.
-    e = PolyRLExploration(1, -np.ones(4), np.ones(4), seed=1, bond_length=0.002, persistence_length=0.02,
-                          sigma=0.1, epsilon=0.9, min_check_states=5, restart_prob=0.0)
+    e = PolyRLExploration(1, -np.ones(4), np.ones(4), PolyRLConfig(bond_length=0.002, persistence_length=0.02,
+                                                                   sigma=0.1, epsilon=0.9, min_check_states=5,
+                                                                   restart_prob=0.0), seed=1)
     e.reset(0)
     s = np.zeros((1, 4))
     for _ in range(400):
@@ -318,18 +333,21 @@ def test_gyration_check_lets_a_persistent_trajectory_continue():
 
 
 def test_gyration_bounds_bracket_the_model_value():
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), bond_length=0.1, persistence_length=1.0, epsilon=0.5)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.1, persistence_length=1.0,
+                                                                   epsilon=0.5))
     lo, hi = e.gyration_bounds(20, 1.0)
     model = chain_gyration_factor(19, e.bond_correlation)
     assert chain_gyration_factor(19, 0.0) < lo < model < hi
     assert hi == pytest.approx(2.0 * model)
-    e1 = PolyRLExploration(1, -np.ones(2), np.ones(2), bond_length=0.1, persistence_length=1.0, epsilon=1.0)
+    e1 = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.1, persistence_length=1.0,
+                                                                    epsilon=1.0))
     lo1, hi1 = e1.gyration_bounds(20, 1.0)
     assert lo1 == pytest.approx(chain_gyration_factor(19, 0.0)) and hi1 == math.inf
 
 
 def test_restart_probability_decays_with_episodes():
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), restart_prob=0.5, restart_decay=0.9, restart_min=0.01)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(restart_prob=0.5, restart_decay=0.9,
+                                                                   restart_min=0.01))
     e.reset(0)
     assert e.epsilon_n[0] == pytest.approx(0.5)  # first episode: epsilon_0 = restart_prob
     e.reset(0)
@@ -342,8 +360,9 @@ def test_restart_probability_decays_with_episodes():
 def test_restart_rate_while_policy_in_control():
     # start_prob=0 and max_chain_length=1: each chain lasts its A_0 plus one bond, so the number of chains
     # started over T policy steps estimates epsilon_n.
-    e = PolyRLExploration(1, -np.ones(2), np.ones(2), seed=5, start_prob=0.0, restart_prob=0.1,
-                          restart_decay=1.0, max_chain_length=1, bond_length=0.01)
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(start_prob=0.0, restart_prob=0.1,
+                                                                   restart_decay=1.0, max_chain_length=1,
+                                                                   bond_length=0.01), seed=5)
     e.reset(0)
     for _ in range(20_000):
         e.action(np.zeros((1, 2)))
@@ -353,7 +372,7 @@ def test_restart_rate_while_policy_in_control():
 
 # --- noise processes
 def test_gaussian_noise_std_in_normalized_units():
-    e = GaussianExploration(1, np.array([-4.0, 0.0]), np.array([4.0, 1.0]), seed=0, sigma=0.1)
+    e = GaussianExploration(1, np.array([-4.0, 0.0]), np.array([4.0, 1.0]), GaussianNoiseConfig(sigma=0.1))
     mid = np.array([[0.0, 0.5]])
     acts = np.array([e.action(mid)[0] for _ in range(20_000)])
     np.testing.assert_allclose(acts.std(0), [0.4, 0.05], rtol=0.05)
@@ -363,7 +382,7 @@ def test_gaussian_noise_std_in_normalized_units():
 @pytest.mark.parametrize("theta,dt", [(0.15, 1.0), (0.5, 0.5), (1.0, 1.0)])
 def test_ou_stationary_variance_and_reset(theta, dt):
     sigma = 0.2
-    e = OUExploration(1, -np.ones(2), np.ones(2), seed=0, theta=theta, sigma=sigma, dt=dt)
+    e = OUExploration(1, -np.ones(2), np.ones(2), OUNoiseConfig(theta=theta, sigma=sigma, dt=dt), seed=0)
     e.reset(0)
     xs = []
     for _ in range(40_000):
@@ -380,31 +399,35 @@ def test_ou_stationary_variance_and_reset(theta, dt):
 
 
 def test_ou_rejects_an_unstable_euler_step():
-    """theta * dt > 1 over-corrects (and past 2 diverges to inf/NaN actions): refused in config and class."""
-    with pytest.raises(ValueError, match=r"ou_theta \* ou_dt = 5.0 \* 1.0 = 5 must be <= 1"):
-        ExplorationConfig(kind="ou", ou_theta=5.0, ou_dt=1.0)
-    with pytest.raises(ValueError, match="theta \\* dt must be <= 1"):
-        OUExploration(1, -np.ones(2), np.ones(2), theta=3.0, dt=1.0)
-    assert ExplorationConfig(kind="ou").ou_dt == 0.01  # OpenAI baselines' and SB3's default
+    """theta * dt > 1 over-corrects (and past 2 diverges to inf/NaN actions): refused by the config, which
+    is the only way to give the class its parameters."""
+    with pytest.raises(ValueError, match=r"^dt: theta \* dt = 5 \* 1 = 5 must be <= 1 \("):
+        OUNoiseConfig(theta=5.0, dt=1.0)
+    with pytest.raises(ValueError, match=r"^dt: theta \* dt = 3 \* 1 = 3 must be <= 1"):
+        ExplorationConfig(kind="ou", ou=OUNoiseConfig(theta=3.0, dt=1.0))
+    assert OUNoiseConfig(theta=1.0, dt=1.0).theta == 1.0  # the boundary itself is a stable step
+    assert ExplorationConfig(kind="ou").ou.dt == 0.01  # OpenAI baselines' and SB3's default
+    with pytest.raises(TypeError, match="OUNoiseConfig"):
+        OUExploration(1, -np.ones(2), np.ones(2), GaussianNoiseConfig())
 
 
-# --- factory / config
+# --- factory
 @pytest.mark.parametrize("kind,cls", [("none", NoExploration), ("gaussian", GaussianExploration),
                                       ("ou", OUExploration), ("polyrl", PolyRLExploration)])
 def test_factory_builds_each_kind(kind, cls):
     e = make_exploration(ExplorationConfig(kind=kind), 2, LOW8, HIGH8, seed=1)
-    assert isinstance(e, cls) and e.num_envs == 2 and e.action_dim == 8
+    assert isinstance(e, cls) and isinstance(e, Exploration) and e.num_envs == 2 and e.action_dim == 8
     assert isinstance(make_exploration(None, 2, LOW8, HIGH8), NoExploration)
 
 
-@pytest.mark.parametrize(
-    "field,value",
-    [("kind", "boltzmann"), ("gaussian_sigma", -0.1), ("polyrl_bond_length", 0.0), ("polyrl_epsilon", 1.5),
-     ("polyrl_on_exit", "stop"), ("polyrl_min_check_states", 2), ("ou_dt", 0.0)],
-)
-def test_config_rejects_bad_values_naming_the_field(field, value):
-    with pytest.raises(ValueError, match=field):
-        ExplorationConfig(**{field: value})
+def test_factory_hands_the_kinds_section_to_the_strategy_whole():
+    cfg = ExplorationConfig(kind="polyrl", polyrl=PolyRLConfig(bond_length=0.2, restart_prob=0.1),
+                            gaussian=GaussianNoiseConfig(sigma=0.7))
+    e = make_exploration(cfg, 2, LOW8, HIGH8, seed=1)
+    assert e.config is cfg.polyrl
+    ou = make_exploration(ExplorationConfig(kind="ou", ou=OUNoiseConfig(theta=0.3)), 1, LOW8, HIGH8)
+    assert ou.config == OUNoiseConfig(theta=0.3)
+    assert GaussianExploration(1, LOW8, HIGH8).config == GaussianNoiseConfig()  # None: the defaults
 
 
 def test_bad_constructor_input():
@@ -418,11 +441,149 @@ def test_bad_constructor_input():
         GaussianExploration(2, LOW8, HIGH8).action(np.zeros((3, 8)))
     with pytest.raises(ValueError, match="env_index"):
         OUExploration(2, LOW8, HIGH8).reset(2)
+    with pytest.raises(TypeError, match="PolyRLConfig"):
+        PolyRLExploration(1, LOW8, HIGH8, ExplorationConfig(kind="polyrl"))
+    with pytest.raises(ValueError, match="seed"):
+        GaussianExploration(1, LOW8, HIGH8, seed=-1)
+
+
+# --- configs: one per kind, message style "<field>: <value> is outside [lo, hi]"
+@pytest.mark.parametrize(
+    "cls,kwargs,message",
+    [
+        (GaussianNoiseConfig, {"sigma": -0.1}, r"^sigma: -0.1 is outside \[0, 10\]$"),
+        (GaussianNoiseConfig, {"sigma": math.nan}, r"^sigma: nan is outside \[0, 10\]$"),
+        (GaussianNoiseConfig, {"sigma": True}, r"^sigma: True is not a number$"),
+        (OUNoiseConfig, {"theta": -1.0}, r"^theta: -1.0 is outside \[0, 100\]$"),
+        (OUNoiseConfig, {"sigma": 11.0}, r"^sigma: 11.0 is outside \[0, 10\]$"),
+        (OUNoiseConfig, {"dt": 0.0}, r"^dt: 0.0 is outside \(0, 100\]$"),
+        (PolyRLConfig, {"bond_length": 0.0}, r"^bond_length: 0.0 is outside \(0, 2\]$"),
+        (PolyRLConfig, {"persistence_length": -1.0}, r"^persistence_length: -1.0 is outside \(0, "),
+        (PolyRLConfig, {"sigma": 4.0}, r"^sigma: 4.0 is outside \[0, 3.14159\]$"),  # the limit pi
+        (PolyRLConfig, {"compensate_sigma": 1}, r"^compensate_sigma: 1 is not a bool"),
+        (PolyRLConfig, {"epsilon": 1.5}, r"^epsilon: 1.5 is outside \(0, 1\]$"),
+        (PolyRLConfig, {"min_check_states": 2}, r"^min_check_states: 2 is outside \[3, "),
+        (PolyRLConfig, {"min_check_states": 10.0}, r"^min_check_states: 10.0 is not an integer$"),
+        (PolyRLConfig, {"on_exit": "stop"}, r"^on_exit: 'stop' is not one of 'restart', 'policy'$"),
+        (PolyRLConfig, {"start": "random"}, r"^start: 'random' is not one of 'policy', 'uniform'$"),
+        (PolyRLConfig, {"start_prob": 1.1}, r"^start_prob: 1.1 is outside \[0, 1\]$"),
+        (PolyRLConfig, {"restart_prob": -0.1}, r"^restart_prob: -0.1 is outside \[0, 1\]$"),
+        (PolyRLConfig, {"restart_decay": 0.0}, r"^restart_decay: 0.0 is outside \(0, 1\]$"),
+        (PolyRLConfig, {"restart_min": 2.0}, r"^restart_min: 2.0 is outside \[0, 1\]$"),
+        (PolyRLConfig, {"max_chain_length": -1}, r"^max_chain_length: -1 is outside \[0, "),
+        (ExplorationConfig, {"kind": "boltzmann"},
+         r"^kind: 'boltzmann' is not one of 'none', 'gaussian', 'ou', 'polyrl'$"),
+        (ExplorationConfig, {"warmup_steps": -1}, r"^warmup_steps: -1 is outside \[0, "),
+        (ExplorationConfig, {"gaussian": OUNoiseConfig()}, r"^gaussian: OUNoiseConfig\(.*\) is not a "
+                                                           r"GaussianNoiseConfig$"),
+        # a section given as a YAML mapping is built, and its own field is named
+        (ExplorationConfig, {"polyrl": {"bond_length": 0}}, r"^bond_length: 0 is outside \(0, 2\]$"),
+    ],
+)
+def test_configs_reject_bad_values_naming_the_field(cls, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        cls(**kwargs)
+
+
+def test_config_reads_the_yaml_shape():
+    # exploration: {kind: polyrl, warmup_steps: 0, polyrl: {bond_length: 0.2, restart_prob: 0.1}}
+    cfg = ExplorationConfig(kind="polyrl", warmup_steps=0, polyrl={"bond_length": 0.2, "restart_prob": 0.1})
+    assert cfg.polyrl == PolyRLConfig(bond_length=0.2, restart_prob=0.1)
+    assert cfg.gaussian == GaussianNoiseConfig() and cfg.ou == OUNoiseConfig()
+
+
+#: The keys of the flat section before it was split per kind.
+OLD_FLAT_KEYS = (
+    "gaussian_sigma", "ou_theta", "ou_sigma", "ou_dt", "polyrl_bond_length", "polyrl_persistence_length",
+    "polyrl_sigma", "polyrl_compensate_sigma", "polyrl_epsilon", "polyrl_min_check_states", "polyrl_on_exit",
+    "polyrl_start", "polyrl_start_prob", "polyrl_restart_prob", "polyrl_restart_decay", "polyrl_restart_min",
+    "polyrl_max_chain_length",
+)
+
+
+def test_renamed_keys_cover_every_old_key_and_point_at_a_real_field():
+    renamed = ExplorationConfig.RENAMED_KEYS
+    assert sorted(renamed) == sorted(OLD_FLAT_KEYS)
+    assert renamed["polyrl_bond_length"] == "polyrl.bond_length"
+    assert renamed["gaussian_sigma"] == "gaussian.sigma" and renamed["ou_dt"] == "ou.dt"
+    defaults = ExplorationConfig()
+    for old, new in renamed.items():
+        section, name = new.split(".")
+        assert old == f"{section}_{name}"
+        assert name in {f.name for f in dataclasses.fields(getattr(defaults, section))}
+    # every field of every per-kind section had a flat key, and no old key is still a field
+    new_places = {f"{s}.{f.name}" for s in ExplorationConfig.SECTIONS
+                  for f in dataclasses.fields(ExplorationConfig.SECTIONS[s])}
+    assert set(renamed.values()) == new_places
+    assert not set(renamed) & {f.name for f in dataclasses.fields(ExplorationConfig)}
+    assert "RENAMED_KEYS" not in {f.name for f in dataclasses.fields(ExplorationConfig)}
+
+
+def test_unused_sections_are_the_other_kinds_set_away_from_their_defaults():
+    assert ExplorationConfig().unused_sections() == []
+    assert ExplorationConfig(kind="gaussian", gaussian=GaussianNoiseConfig(sigma=0.3)).unused_sections() == []
+    cfg = ExplorationConfig(kind="gaussian", gaussian=GaussianNoiseConfig(sigma=0.2),
+                            ou=OUNoiseConfig(sigma=0.5), polyrl=PolyRLConfig(bond_length=0.2))
+    assert cfg.unused_sections() == ["ou", "polyrl"]
+    # a section written out at its defaults (a saved config lists them all) does not count
+    written_out = ExplorationConfig(kind="ou", polyrl=PolyRLConfig(), gaussian={"sigma": 0.1})
+    assert written_out.unused_sections() == []
+    everything = ExplorationConfig(kind="none", gaussian=GaussianNoiseConfig(sigma=0.2),
+                                   ou=OUNoiseConfig(theta=0.2), polyrl=PolyRLConfig(sigma=0.1))
+    assert everything.unused_sections() == ["gaussian", "ou", "polyrl"]
+
+
+# --- optional hooks and named streams
+@pytest.mark.parametrize("idx", range(3))
+def test_skip_calls_and_count_episodes_are_no_ops_by_default(idx):
+    hooked, plain = _all_kinds(seed=2)[idx], _all_kinds(seed=2)[idx]
+    hooked.skip_calls(17)
+    hooked.count_episodes([1, 2, 3])
+    a1, f1 = _drive(hooked, 50)
+    a2, f2 = _drive(plain, 50)
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(f1, f2)
+
+
+def test_warmup_forwards_count_episodes_and_skip_calls_ends_the_warmup():
+    polyrl = PolyRLExploration(2, LOW8, HIGH8, PolyRLConfig(restart_prob=0.5, restart_decay=0.5))
+    warm = UniformWarmup(polyrl, steps=10)
+    for i in range(2):
+        warm.reset(i)
+    warm.count_episodes([2, 0])  # two more finished episodes for env 0 only
+    np.testing.assert_allclose(polyrl.epsilon_n, [0.5 * 0.5**2, 0.5])
+    UniformWarmup(GaussianExploration(2, LOW8, HIGH8), steps=10).count_episodes([1, 1])  # no-op inside
+    warm.skip_calls(10)
+    mid = np.tile((LOW8 + HIGH8) / 2, (2, 1))
+    np.testing.assert_array_equal(warm.action(mid), mid)  # PolyRL's first chain action is the policy's
+    assert warm.exploring.all()
+
+
+def test_envs_and_warmup_draw_from_distinct_named_streams():
+    seed, n, sigma = 7, 2, 0.01
+    cfg = ExplorationConfig(kind="gaussian", gaussian=GaussianNoiseConfig(sigma=sigma), warmup_steps=1)
+    e = make_exploration(cfg, n, LOW8, HIGH8, seed=seed)
+    mid = np.tile((LOW8 + HIGH8) / 2, (n, 1))
+    half = (HIGH8 - LOW8) / 2
+    # The warm-up: one generator on the stream (seed, WARMUP) for all envs.
+    warm_rng = np.random.default_rng(seeding.stream(seed, seeding.WARMUP))
+    np.testing.assert_allclose(e.action(mid), mid + half * warm_rng.uniform(-1.0, 1.0, (n, 8)), rtol=1e-12)
+    # Then env i's noise is the first draw of its stream (seed, EXPLORATION, i): the warm-up left it alone.
+    z = (e.action(mid) - mid) / (half * sigma)
+    expected = [np.random.default_rng(seeding.stream(seed, seeding.EXPLORATION, i)).standard_normal(8)
+                for i in range(n)]
+    np.testing.assert_allclose(z, np.stack(expected), atol=1e-9)
+    assert not np.allclose(expected[0], expected[1])
+    # None of these streams is the plain integer seed an env of the same worker gets from reset(seed=...).
+    plain = np.random.default_rng(seed).standard_normal(8)
+    assert not any(np.allclose(plain, x) for x in expected)
+    warm_again = np.random.default_rng(seeding.stream(seed, seeding.WARMUP)).uniform(-1.0, 1.0, (n, 8))
+    assert not np.allclose(np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 8)), warm_again)
 
 
 # --- warm-up wrapper
 def test_uniform_warmup_then_inner_strategy_and_round_trip():
-    cfg = ExplorationConfig(kind="gaussian", gaussian_sigma=0.1, warmup_steps=500)
+    cfg = ExplorationConfig(kind="gaussian", gaussian=GaussianNoiseConfig(sigma=0.1), warmup_steps=500)
     e = make_exploration(cfg, 2, LOW8, HIGH8, seed=3)
     mid = np.tile((LOW8 + HIGH8) / 2, (2, 1))
     warm = np.array([e.action(mid) for _ in range(500)])

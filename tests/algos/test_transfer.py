@@ -67,7 +67,7 @@ def test_residualize_reproduces_the_mlp_exactly():
 def test_residual_transfer_starts_at_the_pretrained_policy_and_freezes_the_trunk(pretrained):
     src, path = pretrained
     algo = TRPO(3, 1, LOW, HIGH, CFG, seed=7)
-    frozen = algo.load_pretrained(path, residual=True)  # default freeze for residual: the trunk
+    frozen = algo.load_pretrained(path, freeze=["pi.net.trunk"], residual=True)
     assert frozen == sorted(f"pi.net.trunk.{i}.{k}" for i in (0, 2) for k in ("weight", "bias"))
     obs = np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32)
     assert np.allclose(algo.act(obs, deterministic=True), src.act(obs, deterministic=True), atol=1e-5)
@@ -81,7 +81,7 @@ def test_frozen_parameters_bitwise_unchanged_after_many_trpo_updates(pretrained)
     _, path = pretrained
     algo = TRPO(3, 1, LOW, HIGH, CFG, seed=1)
     algo.load_pretrained(path, freeze=["pi.net.trunk", "vf.net.trunk.0"], residual=True)
-    frozen_names = set(algo.frozen_parameters)
+    frozen_names = set(algo.frozen_parameters())
     assert "vf.net.trunk.0.weight" in frozen_names and "vf.net.trunk.2.weight" not in frozen_names
     vf_opt_params = {id(p) for g in algo.vf_opt.param_groups for p in g["params"]}
     named = dict(algo.modules.named_parameters())
@@ -100,7 +100,7 @@ def test_frozen_parameters_bitwise_unchanged_after_many_trpo_updates(pretrained)
 def test_plain_freeze_without_residual_head(pretrained):
     src, path = pretrained
     algo = TRPO(3, 1, LOW, HIGH, CFG, seed=2)
-    algo.load_pretrained(path, freeze=["pi.net.trunk.0", "pi.log_std"], load_value=False)
+    algo.load_pretrained(path, freeze=["pi.net.trunk.0", "pi.log_std"], load_critic=False)
     before = _snapshot(algo.pi)
     assert torch.equal(before["net.trunk.0.weight"], src.pi.net.trunk[0].weight)
     col = Collector([lambda: gym.make("Pendulum-v1")] * 2, algo.make_policy(), seed=4)
@@ -153,7 +153,7 @@ def test_mismatched_sizes_and_unknown_layers_raise_value_error(pretrained):
 def test_worker_built_from_config_follows_the_residual_learner(pretrained):
     _, path = pretrained
     algo = TRPO(3, 1, LOW, HIGH, CFG, seed=5)
-    algo.load_pretrained(path, residual=True)
+    algo.load_pretrained(path, freeze=["pi.net.trunk"], residual=True)
     with torch.no_grad():
         algo.pi.net.head.weight[:, 32:] = 0.3  # the residual part now matters
     # The cluster builds workers from the config (plain MLP) and only ships weights.
@@ -166,12 +166,12 @@ def test_worker_built_from_config_follows_the_residual_learner(pretrained):
 def test_transferred_run_resumes_with_structure_and_freezing(pretrained):
     _, path = pretrained
     a = TRPO(3, 1, LOW, HIGH, CFG, seed=5)
-    a.load_pretrained(path, residual=True)
+    a.load_pretrained(path, freeze=["pi.net.trunk"], residual=True)
     col = Collector([lambda: gym.make("Pendulum-v1")] * 2, a.make_policy(), seed=6)
     _train(a, col, 1)
     b = TRPO(3, 1, LOW, HIGH, CFG, seed=9)
     b.load_state_dict(copy.deepcopy(a.state_dict()))
-    assert b.frozen_parameters == a.frozen_parameters and isinstance(b.pi.net, transfer.TrunkResidual)
+    assert b.frozen_parameters() == a.frozen_parameters() and isinstance(b.pi.net, transfer.TrunkResidual)
     col.set_weights(a.policy_weights())
     batch = col.collect(64)[0]
     assert a.update(batch) == b.update(batch)

@@ -129,7 +129,7 @@ def test_state_dict_resumes_exactly_through_weights_only_checkpoint():
 
 
 def test_deferred_value_fit_is_bitwise_the_sequential_update():
-    """update(defer_value_fit=True) + finish_update() later == update(): the driver's overlap is exact."""
+    """update(defer=True) + finish_update() later == update(): the driver's overlap is exact."""
     seq, col = _setup(seed=5)
     dfr, _ = _setup(seed=5)
     batches = []
@@ -138,7 +138,7 @@ def test_deferred_value_fit_is_bitwise_the_sequential_update():
         batches.append(col.collect(64)[0])
     for i, batch in enumerate(batches):
         m_seq = seq.update(batch)
-        m_dfr = dfr.update(batch, defer_value_fit=True)
+        m_dfr = dfr.update(batch, defer=True)
         assert "value_loss" not in m_dfr and m_dfr == {k: v for k, v in m_seq.items() if k != "value_loss"}
         # the next collection's weights are final before the value fit runs
         for k, v in seq.policy_weights().items():

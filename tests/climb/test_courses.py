@@ -73,7 +73,7 @@ def test_known_heights_from_segment_parameters():
     assert p.height(1.0 + 3.0) == pytest.approx(0.0)
 
 
-def test_presets_cover_the_issue_and_multi_slope_angles():
+def test_presets_cover_the_thesis_courses_and_multi_slope_angles():
     expected = {"flat", "steps-small", "steps-large", "slope-9", "slope-18", "slope-27", "slope-36",
                 "slope-45", "grooved-18", "grooved-27", "grooved-36", "grooved-45", "multi-slope",
                 "multi-slope-potholes"}
@@ -164,7 +164,7 @@ def test_bad_input_raises_value_error_naming_field_value_and_range(make, field, 
         make()
     msg = str(e.value)
     assert field in msg and value in msg
-    assert "allowed" in msg
+    assert "allowed" in msg or " is outside [" in msg or " is outside (" in msg, msg
 
 
 def test_course_from_dict_for_configs():

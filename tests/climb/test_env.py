@@ -261,7 +261,7 @@ def test_level_change_through_reset_options():
 def test_a_bad_start_x_is_refused_without_sticking():
     env = gymnasium.make("climb/AntSlope-v0", course="slope-18")
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="start_x=100.0 is outside the allowed range"):
+    with pytest.raises(ValueError, match=r"start_x: 100.0 is outside \[-2, "):
         env.reset(options={"start_x": 100.0})
     env.reset(seed=0)  # the env kept its previous level
     env.reset(seed=0, options={"start_x": 11.5})

@@ -15,18 +15,12 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from algos.config import DDPGConfig, ExplorationConfig, NetConfig, TRPOConfig  # noqa: E402
+from algos.config import DDPGConfig, ExplorationConfig, NetConfig, PolyRLConfig, TRPOConfig  # noqa: E402
 from algos.networks import build_gaussian_policy  # noqa: E402
 from algos.normalizer import RunningMeanStd  # noqa: E402
 from algos.policy import make_weights  # noqa: E402
-from cluster.actors import (  # noqa: E402
-    LearnerSpec,
-    RolloutWorker,
-    WorkerSpec,
-    concat_batches,
-    env_spaces,
-    remote_worker_class,
-)
+from cluster.actors import RolloutWorker, concat_batches, remote_worker_class  # noqa: E402
+from cluster.build import LearnerSpec, WorkerSpec, env_spaces  # noqa: E402
 
 SMALL = NetConfig(hidden_sizes=(16,))
 TRPO_SMALL = TRPOConfig(policy_net=SMALL, value_net=SMALL, value_epochs=1)
@@ -235,12 +229,14 @@ def test_restarted_worker_skips_the_warmup_it_did_and_does_not_replay_its_stream
         w.close()
 
 
+POLYRL = PolyRLConfig(bond_length=0.2, restart_prob=0.5)
+
+
 def test_restarted_polyrl_worker_counts_the_episodes_since_its_checkpoint():
     """PolyRL's restart probability decays with episodes started; a restart must not forget them."""
     spec = WorkerSpec(env_id="Swimmer-v5", num_envs=2, base_seed=5, algo="ddpg", max_episode_steps=10,
                       algo_config=DDPGConfig(actor_net=SMALL, critic_net=SMALL),
-                      exploration_config=ExplorationConfig(kind="polyrl", polyrl_bond_length=0.2,
-                                                           polyrl_restart_prob=0.5, warmup_steps=4))
+                      exploration_config=ExplorationConfig(kind="polyrl", warmup_steps=4, polyrl=POLYRL))
     worker = _fresh_ddpg_workers(spec, 0)  # Swimmer: PolyRL needs two action dimensions
 
     original = worker()
@@ -310,7 +306,7 @@ def test_remote_workers_one_put_broadcast_and_two_returns(ray_session):
 def test_killed_worker_restarts_and_pool_resyncs(ray_session):
     """SIGKILL the worker process mid-sample: RayActorError, restart (new pid), weights and levels resent."""
     ray = ray_session
-    from cluster.driver import WorkerPool
+    from cluster.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=1), num_workers=1, max_restarts=2, cpus_per_worker=1)
     obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
@@ -330,7 +326,8 @@ def test_killed_worker_restarts_and_pool_resyncs(ray_session):
 
 
 def test_worker_that_runs_out_of_restarts_is_a_clear_error(ray_session):
-    from cluster.driver import WorkerPool, WorkersLostError
+    from cluster.errors import WorkersLostError
+    from cluster.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=1), num_workers=1, max_restarts=0, cpus_per_worker=1)
     _, meta_ref = pool.submit(0, 300_000)
@@ -342,7 +339,7 @@ def test_worker_that_runs_out_of_restarts_is_a_clear_error(ray_session):
 
 
 def test_pool_slices_levels_per_worker(ray_session):
-    from cluster.driver import WorkerPool
+    from cluster.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=2), num_workers=2, max_restarts=0, cpus_per_worker=0.5)
     levels = [{"slope_deg": float(d)} for d in (1, 2, 3, 4)]
@@ -380,7 +377,7 @@ def test_learner_versions_metrics_and_state_round_trip():
 
 
 def test_learner_deferred_value_fit_reaches_the_driver_even_through_a_checkpoint():
-    """update(defer_value_fit=True) leaves value_loss to finish_update(); a state_dict() in between finishes
+    """update(defer=True) leaves value_loss to finish_update(); a state_dict() in between finishes
     the fit (the checkpoint holds the fitted value net) and keeps its metrics for the next finish_update()."""
     from cluster.actors import Learner
 
@@ -394,7 +391,7 @@ def test_learner_deferred_value_fit_reaches_the_driver_even_through_a_checkpoint
     batch = worker.sample(32)[0]
     worker.close()
     assert learner.finish_update() == {}  # nothing pending yet
-    metrics = learner.update(batch, defer_value_fit=True)
+    metrics = learner.update(batch, defer=True)
     assert "value_loss" not in metrics and np.isfinite(metrics["kl"])
     vf_before = {k: v.clone() for k, v in learner.algo.vf.state_dict().items()}
     state = learner.state_dict()  # finishes the pending fit

@@ -180,9 +180,9 @@ def test_unstorable_state_is_refused_before_anything_is_written(tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"iteration": -1}, r"iteration: -1 is out of range \[0, inf\)"),
+        ({"iteration": -1}, r"iteration: -1 is outside \[0, inf\)"),
         ({"iteration": 1.5}, "iteration: 1.5"),
-        ({"keep": 0}, r"keep: 0 is out of range \[1, inf\)"),
+        ({"keep": 0}, r"keep: 0 is outside \[1, inf\)"),
         ({"state": [1, 2]}, "state: list must be a dict"),
     ],
 )

@@ -121,10 +121,10 @@ def test_train_with_a_missing_config(capsys, tmp_path, no_training):
 @pytest.mark.parametrize(
     "content, overrides, fragment",
     [
-        ("algo: {name: trpo, max_kl: 0}\n", [], "algo.max_kl=0.0 is outside the allowed range (0.0, 1.0]"),
-        ("workers: {num_workers: 0}\n", [], "workers.num_workers: 0 is out of range"),
+        ("algo: {name: trpo, max_kl: 0}\n", [], "algo.max_kl: 0.0 is outside (0, 1]"),
+        ("workers: {num_workers: 0}\n", [], "workers.num_workers: 0 is outside"),
         ("train: {totl_steps: 5}\n", [], "train.totl_steps: unknown key (did you mean 'total_steps'?)"),
-        ("algo: {name: trpo}\n", ["algo.max_kl=2"], "algo.max_kl=2.0 is outside"),
+        ("algo: {name: trpo}\n", ["algo.max_kl=2"], "algo.max_kl: 2.0 is outside (0, 1]"),
         ("algo: {name: trpo}\n", ["algo.max_kl"], "expected KEY=VALUE"),
         ("[1, 2]\n", [], "the top level must be a mapping"),
         ("train: {total_steps: 10\n", [], "is not valid YAML"),
@@ -169,7 +169,7 @@ def test_eval_errors_are_one_line(capsys, tmp_path):
     code, _, err = _run(["eval", str(foreign)], capsys)
     _assert_one_line_error(code, err, "foreign file")
     code, _, err = _run(["eval", str(foreign), "--episodes", "0"], capsys)
-    _assert_one_line_error(code, err, "--episodes: 0 is out of range")
+    _assert_one_line_error(code, err, "--episodes: 0 is outside")
 
 
 def _free_port() -> int:
@@ -182,7 +182,7 @@ def test_submit_validates_the_config_before_contacting_the_cluster(capsys):
     # nothing listens on this port: a config error must come first, and without a traceback
     address = f"http://127.0.0.1:{_free_port()}"
     code, _, err = _run(["submit", str(TINY), "--address", address, "--set", "algo.max_kl=0"], capsys)
-    _assert_one_line_error(code, err, "algo.max_kl=0.0 is outside")
+    _assert_one_line_error(code, err, "algo.max_kl: 0.0 is outside (0, 1]")
     code, _, err = _run(["submit", str(TINY), "--address", address], capsys)
     assert code == 1 and "cannot reach the Ray job server" in err and "Traceback" not in err
 

@@ -12,22 +12,18 @@ import pytest
 import yaml
 
 from algos.config import DDPGConfig, ExplorationConfig, NetConfig, TRPOConfig
+from cluster.build import check_env, make_env
+from cluster.builder import build_dataclass
 from cluster.config import (
-    AlgoSection,
     ConfigError,
-    EnvConfig,
-    ExperimentConfig,
-    TransferConfig,
     apply_overrides,
-    build_dataclass,
-    check_env,
-    check_transfer,
     config_from_dict,
     config_to_dict,
     load_config,
-    make_env,
     parse_override,
 )
+from cluster.sections import AlgoSection, EnvConfig, ExperimentConfig, TransferConfig
+from cluster.transfer import prepare_transfer
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((REPO / "configs").glob("*.yaml"))
@@ -45,7 +41,7 @@ class Inner:
 
     def __post_init__(self):
         if self.width < 1:
-            raise ValueError(f"width={self.width} is outside the allowed range [1, inf)")
+            raise ValueError(f"width: {self.width} is outside [1, inf)")
 
 
 @dataclass(frozen=True)
@@ -104,7 +100,7 @@ def test_builder_accepts_exponent_strings_that_yaml_1_1_leaves_as_strings():
         ({"rate": 1.0, "extra": {"k": "v"}}, "sec.extra.k: 'v' is not a float"),
         ({"rate": 1.0, "mode": "c"}, "sec.mode: 'c' is not one of 'a', 'b'"),
         ({"rate": 1.0, "inner": 3}, "sec.inner: expected a mapping of fields, got 3"),
-        ({"rate": 1.0, "inner": {"width": 0}}, "sec.inner.width=0 is outside the allowed range"),
+        ({"rate": 1.0, "inner": {"width": 0}}, "sec.inner.width: 0 is outside [1, inf)"),
         ({"rate": 1.0, "inner": {"depth": 0}}, "sec.inner.depth: unknown key"),
     ],
 )
@@ -123,7 +119,7 @@ def test_config_error_is_a_value_error():
 # ------------------------------------------------------------------------------------------------
 
 
-def test_the_four_experiments_of_the_issue_are_shipped():
+def test_the_four_documented_experiments_are_shipped():
     names = {p.name for p in SHIPPED}
     assert {"default.yaml", "hopper_trpo.yaml", "hopper_ddpg.yaml", "ant_slope9_trpo.yaml"} <= names
 
@@ -179,17 +175,26 @@ def test_empty_config_uses_documented_defaults(tmp_path):
     assert cfg.workers.torch_threads == 1
 
 
-def test_every_field_of_the_cluster_sections_is_documented():
-    source = (REPO / "cluster" / "config.py").read_text()
-    from cluster import config as mod
+def test_every_config_field_is_documented_where_it_is_declared():
+    """Every field of every section (ours and the algorithms', nested ones too) has a docstring."""
+    from cluster import registry, sections
+    from cluster.reference import field_docs
 
-    for cls in (mod.EnvConfig, mod.AlgoSection, mod.WorkersConfig, mod.TrainConfig, mod.CheckpointConfig,
-                mod.LoggingConfig, mod.CurriculumConfig, mod.ExperimentConfig):
-        body = source[source.index(f"class {cls.__name__}"):]
-        for f in dataclasses.fields(cls):
-            decl = body.index(f"    {f.name}: ")
-            after = body[decl:].split("\n", 1)[1].lstrip()
-            assert after.startswith('"""'), f"{cls.__name__}.{f.name} has no docstring"
+    todo = [sections.EnvConfig, sections.AlgoSection, sections.WorkersConfig, sections.TrainConfig,
+            sections.CheckpointConfig, sections.LoggingConfig, sections.CurriculumConfig,
+            sections.TransferConfig, sections.ExperimentConfig, ExplorationConfig]
+    todo += [e.config_class for e in registry.ALGORITHMS.values()]
+    seen = set()
+    while todo:
+        cls = todo.pop()
+        if cls in seen:
+            continue
+        seen.add(cls)
+        for name, (_type, default, doc) in field_docs(cls).items():
+            assert doc, f"{cls.__name__}.{name} has no docstring"
+            if dataclasses.is_dataclass(default):
+                todo.append(type(default))
+    assert NetConfig in seen and len(seen) >= 15
 
 
 # ------------------------------------------------------------------------------------------------
@@ -235,7 +240,7 @@ def test_apply_overrides_does_not_mutate_its_input():
         ("=3", "is not a dotted key"),
         ("algo..max_kl=1", "is not a dotted key"),
         ("algo.max_kl=[1, 2", "is not valid YAML"),
-        ("algo.max_kl=0", "algo.max_kl=0.0 is outside the allowed range (0.0, 1.0]"),
+        ("algo.max_kl=0", "algo.max_kl: 0.0 is outside (0, 1]"),
         ("algo.max_kll=0.1", "algo.max_kll: unknown key (did you mean 'max_kl'?)"),
         ("name.sub=1", "--set 'name.sub=1': name is 'experiment'"),
         ("train.total_steps=many", "train.total_steps: 'many' is not an int"),
@@ -266,44 +271,48 @@ def test_parse_override_keeps_strings_and_numbers_apart():
         ({"trian": {}}, "trian: unknown section (did you mean 'train'?)"),
         ({"env": {"id": ""}}, "env.id: '' is empty"),
         ({"env": {"kwargs": [1]}}, "env.kwargs: [1] is not a mapping"),
-        ({"env": {"max_episode_steps": 0}}, "env.max_episode_steps: 0 is out of range [1, inf)"),
+        ({"env": {"max_episode_steps": 0}}, "env.max_episode_steps: 0 is outside [1, inf)"),
         ({"algo": {"name": "ppo"}}, "algo.name: 'ppo' is not one of 'trpo', 'ddpg'"),
         ({"algo": {"name": 3}}, "algo.name: 3 is not a string"),
         ({"algo": "trpo"}, "algo: expected a mapping of fields"),
-        ({"algo": {"gamma": 1.5}}, "algo.gamma=1.5 is outside the allowed range [0.0, 1.0]"),
-        ({"algo": {"policy_net": {"hidden_sizes": []}}}, "algo.policy_net.hidden_sizes=() must be"),
-        ({"algo": {"policy_net": {"activation": "sig"}}}, "algo.policy_net.activation='sig' is not one"),
-        ({"algo": {"name": "ddpg", "tau": 0}}, "algo.tau=0.0 is outside the allowed range (0.0, 1.0]"),
+        ({"algo": {"gamma": 1.5}}, "algo.gamma: 1.5 is outside [0, 1]"),
+        ({"algo": {"policy_net": {"hidden_sizes": []}}},
+         "algo.policy_net.hidden_sizes: () is not a non-empty list"),
+        ({"algo": {"policy_net": {"activation": "sig"}}}, "algo.policy_net.activation: 'sig' is not one"),
+        ({"algo": {"name": "ddpg", "tau": 0}}, "algo.tau: 0.0 is outside (0, 1]"),
         ({"algo": {"name": "ddpg", "max_kl": 0.01}}, "algo.max_kl: unknown key"),
-        ({"exploration": {"kind": "noisy"}}, "exploration.kind='noisy' is not one of"),
-        ({"exploration": {"ou_sigma": -1}}, "exploration.ou_sigma=-1.0 is outside"),
+        ({"exploration": {"kind": "noisy"}}, "exploration.kind: 'noisy' is not one of"),
+        ({"exploration": {"ou": {"sigma": -1}}}, "exploration.ou.sigma: -1.0 is outside [0, 10]"),
+        ({"exploration": {"ou_sigma": 0.3}}, "exploration.ou_sigma: this key is now exploration.ou.sigma"),
+        ({"exploration": {"polyrl_bond_length": 0.3}},
+         "exploration.polyrl_bond_length: this key is now exploration.polyrl.bond_length"),
         ({"exploration": {"kind": "gaussian"}}, "exploration.kind: 'gaussian' does not work with TRPO"),
         ({"exploration": {"warmup_steps": 100}}, "exploration.warmup_steps: 100 does not work with TRPO"),
         ({"algo": {"name": "ddpg", "exploration_buffer": "separate"}, "exploration": {"kind": "ou"}},
          "algo.exploration_buffer: 'separate' with exploration.kind: 'ou' would never train the actor"),
-        ({"exploration": {"kind": "ou", "ou_theta": 5, "ou_dt": 1}},
-         "exploration.ou_theta * ou_dt = 5.0 * 1.0 = 5 must be <= 1"),
-        ({"workers": {"num_workers": 0}}, "workers.num_workers: 0 is out of range [1, 1024]"),
-        ({"workers": {"envs_per_worker": -2}}, "workers.envs_per_worker: -2 is out of range"),
-        ({"workers": {"cpus_per_worker": 0}}, "workers.cpus_per_worker: 0.0 is out of range (0, 256]"),
-        ({"workers": {"max_restarts": -2}}, "workers.max_restarts: -2 is out of range [-1, inf)"),
+        ({"exploration": {"kind": "ou", "ou": {"theta": 5, "dt": 1}}},
+         "exploration.ou.dt: theta * dt = 5 * 1 = 5 must be <= 1"),
+        ({"workers": {"num_workers": 0}}, "workers.num_workers: 0 is outside [1, 1024]"),
+        ({"workers": {"envs_per_worker": -2}}, "workers.envs_per_worker: -2 is outside"),
+        ({"workers": {"cpus_per_worker": 0}}, "workers.cpus_per_worker: 0.0 is outside (0, 256]"),
+        ({"workers": {"max_restarts": -2}}, "workers.max_restarts: -2 is outside [-1, inf)"),
         ({"workers": {"num_workers": "two"}}, "workers.num_workers: 'two' is not an int"),
-        ({"train": {"total_steps": 0}}, "train.total_steps: 0 is out of range [1, inf)"),
-        ({"train": {"seed": -1}}, "train.seed: -1 is out of range [0, 2.14748e+09]"),
+        ({"train": {"total_steps": 0}}, "train.total_steps: 0 is outside [1, inf)"),
+        ({"train": {"seed": -1}}, "train.seed: -1 is outside [0, 2147483647]"),
         ({"train": {"device": "tpu"}}, "train.device: 'tpu' is not one of 'cpu', 'cuda'"),
-        ({"train": {"chunk_steps": 0}}, "train.chunk_steps: 0 is out of range"),
+        ({"train": {"chunk_steps": 0}}, "train.chunk_steps: 0 is outside"),
         ({"train": {"steps_per_iteration": 1001}, "workers": {"num_workers": 2}},
          "train.steps_per_iteration: 1001 is not a multiple of workers.num_workers * "
          "workers.envs_per_worker = 2"),
         ({"train": {"total_steps": 100, "steps_per_iteration": 200}},
          "train.steps_per_iteration: 200 is larger than train.total_steps = 100"),
-        ({"checkpoint": {"keep": 0}}, "checkpoint.keep: 0 is out of range [1, inf)"),
+        ({"checkpoint": {"keep": 0}}, "checkpoint.keep: 0 is outside [1, inf)"),
         ({"checkpoint": {"save_replay_buffer": "yes"}}, "checkpoint.save_replay_buffer: 'yes' is not a bool"),
         ({"logging": {"run_name": "a/b"}}, "logging.run_name: 'a/b' must be a non-empty name without '/'"),
-        ({"logging": {"video_every": -1}}, "logging.video_every: -1 is out of range"),
-        ({"logging": {"eval_every": -2}}, "logging.eval_every: -2 is out of range"),
-        ({"logging": {"eval_episodes": 0}}, "logging.eval_episodes: 0 is out of range [1, 10000]"),
-        ({"train": {"learner_threads": 0}}, "train.learner_threads: 0 is out of range [1, 256]"),
+        ({"logging": {"video_every": -1}}, "logging.video_every: -1 is outside"),
+        ({"logging": {"eval_every": -2}}, "logging.eval_every: -2 is outside"),
+        ({"logging": {"eval_episodes": 0}}, "logging.eval_episodes: 0 is outside [1, 10000]"),
+        ({"train": {"learner_threads": 0}}, "train.learner_threads: 0 is outside [1, 256]"),
         ({"curriculum": {"kind": "linear"}}, "curriculum.kind: 'linear' is not one of 'fixed'"),
         ({"curriculum": {"options": "steep"}}, "curriculum.options: 'steep' is not a mapping"),
     ],
@@ -316,13 +325,13 @@ def test_bad_config_raises_config_error_naming_the_field(raw, message):
 
 def test_parameters_of_another_exploration_kind_are_flagged(caplog):
     with caplog.at_level("WARNING", logger="cluster.config"):
-        config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "gaussian", "ou_sigma": 0.5,
-                                                                     "polyrl_bond_length": 0.2,
-                                                                     "gaussian_sigma": 0.2}})
-    assert "ou_sigma, polyrl_bond_length have no effect with exploration.kind: 'gaussian'" in caplog.text
+        config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "gaussian", "ou": {"sigma": 0.5},
+                                                                     "polyrl": {"bond_length": 0.2},
+                                                                     "gaussian": {"sigma": 0.2}}})
+    assert "ou, polyrl have no effect with exploration.kind: 'gaussian'" in caplog.text
     caplog.clear()
     with caplog.at_level("WARNING", logger="cluster.config"):
-        config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "ou", "ou_sigma": 0.5}})
+        config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "ou", "ou": {"sigma": 0.5}}})
         # a saved config lists every field at its value: the defaults of other kinds are not flagged
         saved = config_to_dict(config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "ou"}}))
         config_from_dict(saved)
@@ -381,7 +390,7 @@ def test_check_env_catches_bad_env_kwargs_and_bad_levels_before_any_actor():
         (["env.kwargs.slop_deg=9"], "env.kwargs: climb/AntSlope-v0 rejected"),
         (["env.id=climb/AntSlop-v0"], "env.id: 'climb/AntSlop-v0' is not a registered Gymnasium id"),
         (["curriculum.options.slop_deg=18"], "curriculum.options: climb/AntSlope-v0 rejected the level"),
-        (["curriculum.options.slope_deg=95"], "slope_deg=95"),
+        (["curriculum.options.slope_deg=95"], "slope_deg: 95 is outside (-90, 90)"),
         (["curriculum.params.rate=2"], "curriculum: params"),
     ]
     for overrides, message in cases:
@@ -394,7 +403,7 @@ def test_sections_built_in_code_get_the_algorithm_defaults():
     cfg = ExperimentConfig()
     assert cfg.algo.config == TRPOConfig() and cfg.exploration == ExplorationConfig()
     assert AlgoSection(name="ddpg").config == DDPGConfig()
-    with pytest.raises(ConfigError, match="algo.name: 'sac' is not one of"):
+    with pytest.raises(ValueError, match="name: 'sac' is not one of"):  # built in code: no section path
         AlgoSection(name="sac")
 
 
@@ -406,7 +415,7 @@ def test_sections_built_in_code_get_the_algorithm_defaults():
 def test_transfer_section_defaults_off_and_round_trips():
     cfg = config_from_dict({})
     assert cfg.transfer == TransferConfig() and not cfg.transfer.enabled
-    check_transfer(cfg)  # no checkpoint: nothing to check, no file read
+    prepare_transfer(cfg)  # no checkpoint: nothing to check, no file read
     data = {"transfer": {"checkpoint": "runs/a", "freeze": ["pi.net.trunk", "vf.net.trunk.0"],
                          "residual": True, "critic": False}}
     with pytest.raises(ConfigError, match="transfer.critic is false"):

@@ -153,7 +153,8 @@ def test_ddpg_end_to_end_async_loop_replay_resume(ray_session, tmp_path):
     scalars = event_scalars(run_dir)
     for tag in HOPPER_TAGS:
         assert tag in scalars, f"missing TensorBoard tag {tag}"
-    assert tags.loss_tag("critic_loss") in scalars and tags.loss_tag("grad_steps") in scalars
+    assert tags.loss_tag("critic_loss") in scalars and "learner/grad_steps" in scalars
+    assert tags.metric_tag("buffer_size") == "learner/buffer_size" and "losses/buffer_size" not in scalars
     # 320 steps in chunks of 32 steps x 1 env: exactly 10 chunks, iterations every 128 steps
     state = load_checkpoint(run_dir)
     assert state["counters"]["total_steps"] == 320
@@ -252,7 +253,8 @@ def test_bad_config_and_corrupted_checkpoint_are_clear_errors(ray_session, tmp_p
     one_dim = dict(DDPG_HOPPER, env={"id": "Pendulum-v1"}, exploration={"kind": "polyrl"})
     assert main(["train", str(write_config(tmp_path, "one_dim", one_dim)), "--logdir", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "exploration.kind: 'polyrl' needs an action space of at least 2 dimensions" in err
+    assert "exploration.kind: 'polyrl' does not fit the action space of" in err
+    assert "(a 1-dimensional box)" in err
 
     # a truncated checkpoint: resume and eval both refuse with a message that says so
     run_dir = tmp_path / "runs" / "trunc" / "checkpoints"

@@ -138,7 +138,7 @@ def test_ddpg_worker_killed_in_async_loop(ray_session, tmp_path):
         "algo": {"name": "ddpg", "actor_net": {"hidden_sizes": [16]}, "critic_net": {"hidden_sizes": [16]},
                  "batch_size": 32, "buffer_size": 10_000, "learning_starts": 64, "utd_ratio": 0.25},
         # PolyRL: the restarted worker also gets its episode count back (restore_after_restart)
-        "exploration": {"kind": "polyrl", "polyrl_bond_length": 0.2},
+        "exploration": {"kind": "polyrl", "polyrl": {"bond_length": 0.2}},
         "workers": {"num_workers": 2, "envs_per_worker": 1, "cpus_per_worker": 0.5, "max_restarts": 2},
         "train": {"total_steps": 2048, "steps_per_iteration": 256, "chunk_steps": 32},
         "checkpoint": {"every": 1, "keep": 20},

@@ -68,7 +68,7 @@ def test_submit_train_checks_the_config_before_any_upload(tmp_path):
     outside.write_text(TINY.read_text())
     with pytest.raises(ConfigError, match="is outside the uploaded working dir"):
         submit_train(outside, unreachable)
-    with pytest.raises(ConfigError, match="train.total_steps: 0 is out of range"):
+    with pytest.raises(ConfigError, match="train.total_steps: 0 is outside"):
         submit_train(TINY, unreachable, overrides=["train.total_steps=0"])
     # a relative transfer source would be looked for in the upload, which never holds runs/ or *.pt
     with pytest.raises(ConfigError, match="transfer.checkpoint: 'runs/src' is a relative path"):

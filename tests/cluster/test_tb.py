@@ -77,7 +77,7 @@ def test_video_writes_a_watchable_mp4_and_logs_a_frame(tmp_path):
     acc.Reload()
     images = acc.Images(tags.EVAL_VIDEO_FRAME)
     assert [im.step for im in images] == [500] and images[0].width == 48
-    assert read_text(tmp_path, "eval/video_path") == [str(path)]
+    assert read_text(tmp_path, tags.EVAL_VIDEO_PATH) == [str(path)]
 
 
 @pytest.mark.parametrize(

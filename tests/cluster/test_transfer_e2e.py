@@ -22,7 +22,8 @@ torch.set_num_threads(1)
 
 from cluster.checkpoint import list_checkpoints, load_checkpoint  # noqa: E402
 from cluster.cli import main  # noqa: E402
-from cluster.config import ConfigError, check_transfer, config_from_dict  # noqa: E402
+from cluster.config import ConfigError, config_from_dict  # noqa: E402
+from cluster.transfer import prepare_transfer  # noqa: E402
 
 RUN_A = {
     "name": "source",
@@ -144,8 +145,7 @@ def test_mismatched_observation_size_is_one_line_before_ray_actors(run_a, tmp_pa
     def no_actors(*args, **kwargs):
         raise AssertionError("an actor was created before the transfer was validated")
 
-    monkeypatch.setattr(driver, "remote_learner_class", no_actors)
-    monkeypatch.setattr(driver, "WorkerPool", no_actors)
+    monkeypatch.setattr(driver, "Run", no_actors)  # what starts the learner and the workers
     with pytest.raises(ConfigError, match="observation size 11 .* observation size 12"):
         driver.train(config_from_dict(bad), tmp_path / "direct", progress=False)
 
@@ -157,34 +157,34 @@ def _cfg(source, **transfer):
 @pytest.mark.slow
 def test_checkpoint_dependent_validation(run_a, tmp_path):
     with pytest.raises(ConfigError, match=r"^transfer\.checkpoint: .*does not exist"):
-        check_transfer(_cfg(tmp_path / "missing"))
+        prepare_transfer(_cfg(tmp_path / "missing"))
     (tmp_path / "empty").mkdir()
     with pytest.raises(ConfigError, match=r"^transfer\.checkpoint: .*holds no checkpoint"):
-        check_transfer(_cfg(tmp_path / "empty"))
+        prepare_transfer(_cfg(tmp_path / "empty"))
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
     with pytest.raises(ConfigError, match=r"^transfer\.checkpoint: .*foreign file"):
-        check_transfer(_cfg(foreign))
+        prepare_transfer(_cfg(foreign))
     # unknown layer: the message lists the layers that exist
     with pytest.raises(ConfigError, match=r"^transfer\.freeze: .*'pi\.net\.trunk\.4'.*available: .*head"):
-        check_transfer(_cfg(run_a, freeze=["pi.net.trunk.4"]))
+        prepare_transfer(_cfg(run_a, freeze=["pi.net.trunk.4"]))
     # without the residual head there is no head layer, but there is the plain output layer
-    check_transfer(_cfg(run_a, freeze=["pi.net.out"], residual=False))
+    prepare_transfer(_cfg(run_a, freeze=["pi.net.out"], residual=False))
     with pytest.raises(ConfigError, match=r"^transfer\.freeze: .*'pi\.net\.head'"):
-        check_transfer(_cfg(run_a, freeze=["pi.net.head"], residual=False))
+        prepare_transfer(_cfg(run_a, freeze=["pi.net.head"], residual=False))
     # hidden sizes differ from the source run
     wide = run_b_config(run_a)
     wide["algo"]["policy_net"] = {"hidden_sizes": [32, 32]}
     with pytest.raises(ConfigError, match=r"^transfer\.checkpoint: the network shapes .* algo\.policy_net"):
-        check_transfer(config_from_dict(wide))
+        prepare_transfer(config_from_dict(wide))
     # another algorithm
     ddpg = run_b_config(run_a, freeze=["actor.net.trunk"])
     ddpg["algo"] = {"name": "ddpg", "actor_net": {"hidden_sizes": [16, 16]}, "buffer_size": 1000,
                     "batch_size": 16, "learning_starts": 16}
     with pytest.raises(ConfigError, match=r"^transfer\.checkpoint: .* is a trpo run but algo\.name is 'ddp"):
-        check_transfer(config_from_dict(ddpg))
+        prepare_transfer(config_from_dict(ddpg))
     # a single checkpoint file works as well as the run folder
-    check_transfer(_cfg(list_checkpoints(run_a)[0]))
+    prepare_transfer(_cfg(list_checkpoints(run_a)[0]))
 
 
 @pytest.mark.slow
@@ -192,8 +192,8 @@ def test_worker_policy_copy_has_the_learner_structure(run_a):
     """The residual head changes the policy's structure: a worker built from the spec matches the learner
     (strict load of the broadcast weights), and acts exactly like the learner's policy."""
     from algos.transfer import TrunkResidual
-    from cluster.actors import Learner, LearnerSpec, RolloutWorker, WorkerSpec, env_spaces
-    from cluster.transfer import prepare_transfer
+    from cluster.actors import Learner, RolloutWorker
+    from cluster.build import LearnerSpec, WorkerSpec, env_spaces
 
     cfg = _cfg(run_a)
     source = prepare_transfer(cfg)
@@ -224,10 +224,10 @@ def test_worker_policy_copy_has_the_learner_structure(run_a):
 def test_ddpg_transfer_residual_actor_and_critic_and_worker_copy(tmp_path):
     """DDPG through the same path (no Ray; a checkpoint in the driver's layout, from save_checkpoint)."""
     from algos.transfer import TrunkResidual
-    from cluster.actors import Learner, LearnerSpec, RolloutWorker, WorkerSpec, env_spaces
+    from cluster.actors import Learner, RolloutWorker
+    from cluster.build import LearnerSpec, WorkerSpec, env_spaces
     from cluster.checkpoint import save_checkpoint
     from cluster.config import config_to_dict
-    from cluster.transfer import prepare_transfer
 
     data = {"env": {"id": "Hopper-v5"}, "exploration": {"kind": "none"},
             "algo": {"name": "ddpg", "actor_net": {"hidden_sizes": [8, 8]},

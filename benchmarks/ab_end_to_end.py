@@ -1,0 +1,109 @@
+"""A/B of the end-to-end benchmark: this working tree against an earlier commit, interleaved.
+
+Runs ``benchmarks/end_to_end.py`` alternately from a git worktree at ``--base`` and from this tree
+(base, this, base, this, ...), each invocation measuring our driver against SB3 in the same minutes,
+and compares the *ratios* (ours / SB3) of the two code versions: the host's speed drifts between
+invocations, the ratio within one invocation much less. Writes ``benchmarks/results/ab_end_to_end.md``.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ab_end_to_end.py --base 76c0fd7 --rounds 2 \\
+        -- --ddpg-threads 1 --trpo-repeats 3 --ddpg-repeats 2
+
+Everything after ``--`` goes to end_to_end.py unchanged. The worktree (``--worktree``, default
+``../ab-base``) is created when missing and reused otherwise; both sides use this tree's venv, the
+base side with ``PYTHONPATH`` pointing at the worktree (Ray's worker processes inherit it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from machine import machine, write_report  # noqa: E402  (benchmarks/machine.py)
+
+
+def parse_ratios(report: str) -> dict[str, tuple[float, float, float]]:
+    """``{"trpo (1)": (ours steps/s, ratio of medians, median per-pair ratio)}`` from an end_to_end report."""
+    out = {}
+    for line in report.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) > 6 and cells[1] == "ours":
+            out[cells[0]] = (float(cells[4]), float(cells[5].rstrip("x")), float(cells[6].rstrip("x")))
+    return out
+
+
+def run_side(tree: Path, extra: list[str], out: Path) -> dict[str, tuple[float, float, float]]:
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(tree))
+    cmd = [sys.executable, str(tree / "benchmarks" / "end_to_end.py"), *extra, "--out", str(out)]
+    subprocess.run(cmd, cwd=tree, env=env, check=True)
+    return parse_ratios(out.read_text())
+
+
+def main() -> None:
+    argv = sys.argv[1:]
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", required=True, help="commit to compare against")
+    ap.add_argument("--rounds", type=int, default=2, help="base/this pairs")
+    ap.add_argument("--worktree", default=str(ROOT.parent / "ab-base"))
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "ab_end_to_end.md"))
+    args = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
+    base_tree = Path(args.worktree)
+    if not base_tree.exists():
+        subprocess.run(["git", "worktree", "add", "--detach", str(base_tree), args.base], cwd=ROOT,
+                       check=True)
+    base_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=base_tree, check=True,
+                              capture_output=True, text=True).stdout.strip()
+    this_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, check=True,
+                              capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True,
+                                text=True).stdout.strip())
+    results: dict[str, list] = {"base": [], "this": []}
+    with tempfile.TemporaryDirectory(prefix="climb_ab_") as tmp:
+        for r in range(args.rounds):
+            for side, tree in (("base", base_tree), ("this", ROOT)):
+                results[side].append(run_side(tree, extra, Path(tmp) / f"{side}_{r}.md"))
+                print(side, r, results[side][-1], flush=True)
+    info = machine()
+    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ab_end_to_end.py " + shlex.join(sys.argv[1:])
+    lines = [
+        "# A/B: end-to-end speed of this code against an earlier commit",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={info['nproc']}, "
+        f"CPU: {info['cpu']}; Python {info['python']}, torch {info['torch']}.",
+        f"Base: `{base_rev}`; this: `{this_rev}`{' plus uncommitted changes' if dirty else ''}. "
+        f"{args.rounds} rounds, each running `benchmarks/end_to_end.py {shlex.join(extra)}` on the base, "
+        "then on this code. Each cell is our driver's ratio against SB3 measured in that same invocation "
+        "(ratio of medians / median per-pair ratio), and our env steps/s.",
+        "",
+        "| row | round | base: ours/SB3 | this: ours/SB3 | this / base (ratio of medians) | base steps/s "
+        "| this steps/s |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    summary = []
+    for key in results["base"][0]:
+        quotients = []
+        for r in range(args.rounds):
+            b, t = results["base"][r][key], results["this"][r][key]
+            quotients.append(t[1] / b[1])
+            lines.append(f"| {key} | {r + 1} | {b[1]:.2f}x / {b[2]:.2f}x | {t[1]:.2f}x / {t[2]:.2f}x | "
+                         f"{t[1] / b[1]:.2f} | {b[0]:.0f} | {t[0]:.0f} |")
+        summary.append(f"- {key}: this / base = {statistics.median(quotients):.2f} (median over rounds; "
+                       + ", ".join(f"{q:.2f}" for q in quotients) + ")")
+    lines += ["", "Summary (1.00 = the same speed relative to SB3):", *summary]
+    write_report(args.out, lines)
+
+
+if __name__ == "__main__":
+    main()

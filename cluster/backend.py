@@ -1,0 +1,145 @@
+"""How the driver reaches its actors: through Ray, or in this process (for tests and debugging).
+
+The driver loops, the worker pool and the run talk to actors only through a backend, so the same
+loop code runs
+
+* on Ray (:class:`RayBackend`): ``start_actor`` is ``ray.remote(cls).options(...).remote(...)``,
+  ``get`` / ``wait`` / ``put`` are Ray's; or
+* in-process (:class:`InlineBackend`): the plain classes run in the calling thread and every call
+  finishes before ``.remote()`` returns. Nothing runs in parallel, so it is slow, but a test can drive
+  a loop's ``step()`` with real workers, envs and learner and without a Ray cluster.
+
+An actor handle offers what Ray's does: ``handle.method.remote(*args)`` and
+``handle.method.options(num_returns=n).remote(*args)``; references given as top-level arguments are
+resolved before the call (as Ray does).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import ray
+
+__all__ = ["InlineBackend", "RayBackend"]
+
+
+class RayBackend:
+    """The Ray of this process (``ray.init`` already called)."""
+
+    def __init__(self) -> None:
+        self.ray = ray
+        self.exceptions = ray.exceptions
+        self.actor_errors: tuple[type[BaseException], ...] = (ray.exceptions.RayActorError,)
+
+    def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
+                    num_gpus: float = 0.0) -> Any:
+        """``cls(*args)`` as an actor. ``max_task_retries=0``: a silent retry would run on a restarted,
+        weightless actor (the pool re-synchronises it and resubmits instead)."""
+        return self.ray.remote(cls).options(max_restarts=max_restarts, max_task_retries=0, num_cpus=num_cpus,
+                                            num_gpus=num_gpus).remote(*args)
+
+    def get(self, ref: Any, timeout: float | None = None) -> Any:
+        return self.ray.get(ref, timeout=timeout)
+
+    def wait(self, refs: Sequence[Any], num_returns: int = 1) -> tuple[list, list]:
+        return self.ray.wait(list(refs), num_returns=num_returns)
+
+    def put(self, value: Any) -> Any:
+        return self.ray.put(value)
+
+    def kill(self, actor: Any) -> None:
+        self.ray.kill(actor, no_restart=True)
+
+    def cluster_resources(self) -> dict[str, float]:
+        return dict(self.ray.cluster_resources())
+
+
+# -- in-process --------------------------------------------------------------------------------------
+
+
+class _Never(Exception):
+    """Stands for Ray's actor errors, which an in-process actor never raises."""
+
+
+class _Exceptions:
+    RayActorError = ActorUnavailableError = GetTimeoutError = _Never
+
+
+class _Ref:
+    """A finished call: its value, or the exception it raised (re-raised by ``get``)."""
+
+    __slots__ = ("error", "value")
+
+    def __init__(self, value: Any = None, error: BaseException | None = None) -> None:
+        self.value, self.error = value, error
+
+
+def _resolve(arg: Any) -> Any:
+    if isinstance(arg, _Ref):
+        if arg.error is not None:
+            raise arg.error
+        return arg.value
+    return arg
+
+
+class _Method:
+    def __init__(self, bound: Any, num_returns: int = 1) -> None:
+        self._bound, self._num_returns = bound, num_returns
+
+    def options(self, num_returns: int = 1) -> _Method:
+        return _Method(self._bound, num_returns)
+
+    def remote(self, *args: Any, **kwargs: Any) -> _Ref | list[_Ref]:
+        try:
+            value = self._bound(*map(_resolve, args), **{k: _resolve(v) for k, v in kwargs.items()})
+        except Exception as err:  # noqa: BLE001 - delivered by get(), as Ray delivers a task's error
+            return _Ref(error=err) if self._num_returns == 1 else [_Ref(error=err)] * self._num_returns
+        if self._num_returns == 1:
+            return _Ref(value)
+        return [_Ref(v) for v in value]
+
+
+class _Handle:
+    def __init__(self, instance: Any) -> None:
+        self._instance = instance
+
+    def __getattr__(self, name: str) -> _Method:
+        return _Method(getattr(self._instance, name))
+
+
+class InlineBackend:
+    """Actors as plain objects in this process; every call has finished when ``.remote()`` returns.
+
+    ``cpus``: what :meth:`cluster_resources` reports (the run checks that the workers fit).
+    """
+
+    exceptions = _Exceptions
+    actor_errors: tuple[type[BaseException], ...] = ()
+
+    def __init__(self, cpus: float = 64.0) -> None:
+        self.cpus = float(cpus)
+
+    def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
+                    num_gpus: float = 0.0) -> _Handle:
+        return _Handle(cls(*args))
+
+    def get(self, ref: Any, timeout: float | None = None) -> Any:
+        if isinstance(ref, list):
+            return [_resolve(r) for r in ref]
+        return _resolve(ref)
+
+    def wait(self, refs: Sequence[Any], num_returns: int = 1) -> tuple[list, list]:
+        refs = list(refs)
+        return refs[:num_returns], refs[num_returns:]
+
+    def put(self, value: Any) -> _Ref:
+        return _Ref(value)
+
+    def kill(self, actor: Any) -> None:
+        close = getattr(actor._instance, "close", None)
+        if callable(close):
+            close()
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": self.cpus}

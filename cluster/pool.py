@@ -1,0 +1,227 @@
+"""The rollout-worker actors as the driver sees them: submit, notice restarts, re-synchronise.
+
+:class:`WorkerPool` holds the *current* weight reference and levels, so that any worker that comes back
+from a restart can be brought up to date before its next sample. It reaches the actors through a
+backend (``cluster.backend``: Ray, or in-process), and is the only place that handles their faults:
+
+* a sample that raised ``RayActorError`` (the worker died): wait until Ray has restarted it, hand it
+  back its last checkpointed state and what it delivered since (``RolloutWorker.restore_after_restart``),
+  re-send weights and levels; the batch is dropped and the caller asks again;
+* a sample from a new incarnation (it died and came back between two calls): the same;
+* a sample taken with other weights than expected: re-send the weights, drop the batch.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from cluster.actors import SAMPLE_NUM_RETURNS, RolloutWorker
+from cluster.backend import RayBackend
+from cluster.build import WorkerSpec
+from cluster.errors import WorkersLostError
+
+__all__ = ["WORKER_RECOVERY_TIMEOUT_S", "WorkerPool"]
+
+log = logging.getLogger(__name__)
+
+#: How long the driver waits for a restarted worker to come back (its constructor builds K envs).
+WORKER_RECOVERY_TIMEOUT_S = 300.0
+
+
+@dataclass
+class _Slot:
+    index: int
+    actor: Any
+    incarnation: str = ""
+    pid: int = -1
+    hostname: str = ""
+    restarts: int = 0
+    #: the worker's last known state (``RolloutWorker.get_state`` at the last checkpoint or resume) ...
+    state: dict | None = None
+    #: ... and the env steps it delivered since, and the episodes each of its envs finished since (what a
+    #: restart has to make up for)
+    steps_since_state: int = 0
+    episodes_since_state: collections.Counter = field(default_factory=collections.Counter)
+
+    def set_state(self, state: dict | None) -> None:
+        self.state, self.steps_since_state, self.episodes_since_state = state, 0, collections.Counter()
+
+
+class WorkerPool:
+    """The rollout-worker actors as seen from the driver: submit, detect restarts, re-synchronise.
+
+    Only the driver side (this pool, the loops, the run) calls the backend's ``get`` / ``wait`` / ``put``.
+
+    Args:
+        spec: what every worker is built from (worker i adds its index).
+        num_workers, max_restarts, cpus_per_worker: see ``cluster.sections.WorkersConfig``.
+        on_change: called with the pool whenever a worker's pid changes (the run writes workers.json).
+        backend: ``cluster.backend.RayBackend`` (default) or ``InlineBackend``.
+    """
+
+    def __init__(self, spec: WorkerSpec, num_workers: int, max_restarts: int, cpus_per_worker: float,
+                 on_change=None, backend=None):
+        self.backend = backend if backend is not None else RayBackend()
+        self.spec = spec
+        self.k = spec.num_envs
+        self.slots = [_Slot(i, self.backend.start_actor(RolloutWorker, spec, i, max_restarts=max_restarts,
+                                                        num_cpus=cpus_per_worker))
+                      for i in range(num_workers)]
+        self.restarts = 0
+        self.weights_ref = None
+        self.version_ref: Any = None
+        self.levels: list[list[dict]] | None = None
+        self._on_change = on_change
+        try:
+            infos = self.backend.get([s.actor.info.remote() for s in self.slots])
+        except BaseException:  # e.g. the env cannot be built: the error says why; leave no actors behind
+            self.shutdown()
+            raise
+        for slot, info in zip(self.slots, infos, strict=True):
+            self._adopt(slot, info)
+        self._changed()
+
+    def __len__(self) -> int:
+        return len(self.slots)
+
+    def _adopt(self, slot: _Slot, info: dict) -> None:
+        slot.incarnation, slot.pid, slot.hostname = info["incarnation"], info["pid"], info["hostname"]
+
+    def _changed(self) -> None:
+        if self._on_change is not None:
+            self._on_change(self)
+
+    def describe(self) -> list[dict]:
+        return [{"index": s.index, "pid": s.pid, "incarnation": s.incarnation, "hostname": s.hostname}
+                for s in self.slots]
+
+    # -- broadcast --------------------------------------------------------------------------------
+    def set_weights(self, weights_ref, version_ref, indices=None) -> None:
+        """Send one weights object (by reference: it is stored once) to the given workers (default all)."""
+        self.weights_ref, self.version_ref = weights_ref, version_ref
+        for i in range(len(self.slots)) if indices is None else indices:
+            self.slots[i].actor.set_weights.remote(weights_ref, version_ref)
+
+    def set_levels(self, levels: list[dict]) -> None:
+        """Curriculum levels for all ``num_workers * K`` envs; worker i gets ``levels[i*K:(i+1)*K]``."""
+        per_worker = [levels[i * self.k:(i + 1) * self.k] for i in range(len(self.slots))]
+        if per_worker == self.levels:
+            return
+        self.levels = per_worker
+        for slot, lv in zip(self.slots, per_worker, strict=True):
+            slot.actor.set_levels.remote(lv)
+
+    # -- sampling ---------------------------------------------------------------------------------
+    def submit(self, i: int, num_steps: int):
+        """``(batch_ref, meta_ref)`` of ``worker_i.sample(num_steps)``."""
+        return self.slots[i].actor.sample.options(num_returns=SAMPLE_NUM_RETURNS).remote(num_steps)
+
+    def fetch_meta(self, i: int, meta_ref, expect_version: int | None = None) -> dict | None:
+        """The meta of a finished sample, or None when the batch must be dropped (worker restarted).
+
+        A dropped batch means the worker has already been re-synchronised; the caller re-submits.
+        """
+        try:
+            meta = self.backend.get(meta_ref)
+        except self.backend.exceptions.RayActorError as err:
+            log.warning("worker %d failed during sample (%s); waiting for its restart", i, type(err).__name__)
+            self.recover(i)
+            return None
+        slot = self.slots[i]
+        if meta["incarnation"] != slot.incarnation:
+            # The actor died and came back between two calls: it ran this sample without the levels it
+            # should have (and maybe without weights). Count it, bring it up to date, drop the batch.
+            log.warning("worker %d restarted between calls (pid %s -> %s)", i, slot.pid, meta["pid"])
+            self.recover(i)
+            return None
+        slot.steps_since_state += int(meta["steps"])
+        slot.episodes_since_state.update(int(ep["env_index"]) for ep in meta["episodes"])
+        held = meta["weights_version"]
+        if held < 0 or (expect_version is not None and held != expect_version):
+            log.warning("worker %d sampled with weights v%s, expected %s; resending", i,
+                        meta["weights_version"], expect_version)
+            self.resync(i)
+            return None
+        return meta
+
+    def recover(self, i: int) -> None:
+        """Wait for worker i's restart (Ray re-runs its constructor), count it, re-send weights and levels."""
+        slot = self.slots[i]
+        exc = self.backend.exceptions
+        deadline = time.monotonic() + WORKER_RECOVERY_TIMEOUT_S
+        while True:
+            try:
+                timeout = max(1.0, deadline - time.monotonic())
+                info = self.backend.get(slot.actor.info.remote(), timeout=timeout)
+                break
+            except exc.ActorUnavailableError:
+                # "temporarily unavailable: the actor is restarting": ask again until it is back.
+                if time.monotonic() > deadline:
+                    raise WorkersLostError(
+                        f"rollout worker {i} did not come back within {WORKER_RECOVERY_TIMEOUT_S:.0f} s"
+                    ) from None
+                time.sleep(0.2)
+            except exc.RayActorError as err:
+                raise WorkersLostError(
+                    f"rollout worker {i} died and could not be restarted (workers.max_restarts exhausted or "
+                    f"its node is gone): {' '.join(str(err).split())[:300]}"
+                ) from None
+            except exc.GetTimeoutError:
+                raise WorkersLostError(
+                    f"rollout worker {i} did not come back within {WORKER_RECOVERY_TIMEOUT_S:.0f} s"
+                ) from None
+        if info["incarnation"] != slot.incarnation:
+            self.restarts += 1
+            slot.restarts += 1
+            # calls are ordered per actor: this runs before the next sample
+            episodes = [slot.episodes_since_state[e] for e in range(self.spec.num_envs)]
+            slot.actor.restore_after_restart.remote(slot.state, slot.restarts, slot.steps_since_state,
+                                                    episodes)
+        self._adopt(slot, info)
+        self.resync(i)
+        self._changed()
+
+    def resync(self, i: int) -> None:
+        slot = self.slots[i]
+        if self.weights_ref is not None:
+            slot.actor.set_weights.remote(self.weights_ref, self.version_ref)
+        if self.levels is not None:
+            slot.actor.set_levels.remote(self.levels[i])
+
+    # -- checkpoint -------------------------------------------------------------------------------
+    def get_states(self) -> list[dict | None]:
+        out = []
+        for slot in self.slots:
+            try:
+                state = self.backend.get(slot.actor.get_state.remote(), timeout=120)
+            except (self.backend.exceptions.RayActorError, self.backend.exceptions.GetTimeoutError):
+                state = None
+            else:
+                slot.set_state(state)
+            out.append(state)
+        return out
+
+    def load_states(self, states: list[dict | None]) -> None:
+        if len(states) != len(self.slots):
+            log.warning("checkpoint has %d worker states, run has %d workers: exploration and env RNG states "
+                        "not restored (the workers start from shifted seeds)", len(states), len(self.slots))
+            return
+        pairs = zip(self.slots, states, strict=True)
+        refs = {i: slot.actor.load_state.remote(st) for i, (slot, st) in enumerate(pairs) if st}
+        for slot, st in zip(self.slots, states, strict=True):
+            if st:
+                slot.set_state(st)
+        for i, ref in refs.items():
+            for part, reason in self.backend.get(ref).items():
+                log.warning("worker %d: %s state not restored (%s); it starts from shifted seeds",
+                            i, part, reason)
+
+    def shutdown(self) -> None:
+        for slot in self.slots:
+            with contextlib.suppress(Exception):
+                self.backend.kill(slot.actor)

@@ -1,0 +1,309 @@
+"""The sections of an experiment config: one frozen, documented dataclass per section.
+
+Each field is documented by the string literal right under it (CleanRL style): that text is what
+``docs/config.md`` shows (``cluster.reference`` reads it with :mod:`ast`). Values are checked in
+``__post_init__`` with :mod:`algos.checks`; the messages start with the field name and the loader
+(``cluster.builder``) puts the section in front: ``workers.num_workers: 0 is outside [1, 1024]``.
+
+The sections owned by the algorithms (``algo`` and ``exploration``) are dataclasses of
+:mod:`algos.config`; which algorithm config goes with which ``algo.name`` is said in
+:mod:`cluster.registry`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from algos.checks import check_choice, check_range
+from algos.config import ExplorationConfig
+from cluster import registry
+from curricula.factory import KINDS as CURRICULUM_KINDS
+
+__all__ = [
+    "AlgoSection",
+    "CheckpointConfig",
+    "CurriculumConfig",
+    "EnvConfig",
+    "ExperimentConfig",
+    "LoggingConfig",
+    "TrainConfig",
+    "TransferConfig",
+    "WorkersConfig",
+]
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Which Gymnasium environment every worker builds, and how."""
+
+    id: str = "climb/AntClimb-v0"
+    """Gymnasium id passed to ``gymnasium.make``. ``climb/...`` ids are registered by ``import climb``
+    (AntFlat, AntSteps, AntSlope, AntGroovedSlope, AntMultiSlope, AntPotholes, AntClimb); any other
+    registered id (``Hopper-v5``, ``Ant-v5``) works too."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for ``gymnasium.make`` (e.g. ``{course: multi-slope, reward_mode: climb}``
+    or ``{slope_deg: 9.0}``). Values must be plain YAML scalars, lists or mappings."""
+    max_episode_steps: int | None = None
+    """Time limit in env steps (truncation, not termination). ``null`` keeps the env's registered
+    default (1000 for the Ant and Hopper ids)."""
+
+    def __post_init__(self) -> None:
+        if not self.id:
+            raise ValueError("id: '' is empty; give a registered Gymnasium id such as climb/AntSlope-v0")
+        if self.max_episode_steps is not None:
+            check_range("max_episode_steps", self.max_episode_steps, 1, None)
+
+
+@dataclass(frozen=True)
+class AlgoSection:
+    """The learning algorithm: its name plus the algorithm's own config dataclass.
+
+    In YAML the section is flat: ``algo: {name: trpo, max_kl: 0.01, ...}``; every key other than
+    ``name`` is a field of ``algos.config.TRPOConfig`` (``name: trpo``) or ``algos.config.DDPGConfig``
+    (``name: ddpg``). ``config`` holds that built dataclass.
+    """
+
+    name: str = registry.DEFAULT
+    """Algorithm: ``trpo`` (on-policy, synchronous driver) or ``ddpg`` (off-policy, asynchronous driver)."""
+    config: Any = None
+    """The built ``TRPOConfig`` or ``DDPGConfig`` (see algos/config.py for its documented fields);
+    ``None`` means that class's defaults."""
+
+    def __post_init__(self) -> None:
+        check_choice("name", self.name, registry.ALGORITHMS)
+        if self.config is None:
+            object.__setattr__(self, "config", registry.entry(self.name).config_class())
+
+
+@dataclass(frozen=True)
+class WorkersConfig:
+    """Rollout-worker actors: how many, how many envs each, and their resources."""
+
+    num_workers: int = 2
+    """Number of RolloutWorker actors (each one Ray process)."""
+    envs_per_worker: int = 1
+    """Environments stepped in lock-step inside each worker (K in the design); total envs =
+    num_workers * envs_per_worker."""
+    torch_threads: int = 1
+    """``torch.set_num_threads`` inside each worker: the policy forward pass is tiny, more threads only
+    fight the simulator for cores."""
+    cpus_per_worker: float = 1.0
+    """Ray CPU resource reserved per worker actor (fractional values let more workers share a core)."""
+    max_restarts: int = 3
+    """Ray ``max_restarts`` of each worker actor: a worker process that dies is restarted this many
+    times (then the run fails). -1 means unlimited."""
+
+    def __post_init__(self) -> None:
+        check_range("num_workers", self.num_workers, 1, 1024)
+        check_range("envs_per_worker", self.envs_per_worker, 1, 4096)
+        check_range("torch_threads", self.torch_threads, 1, 256)
+        check_range("cpus_per_worker", self.cpus_per_worker, 0.0, 256.0, low_open=True)
+        check_range("max_restarts", self.max_restarts, -1, None)
+
+    @property
+    def num_envs(self) -> int:
+        """Total number of environments over all workers."""
+        return self.num_workers * self.envs_per_worker
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Length of the run, batch sizes of the driver loops, seeding and the learner's device."""
+
+    total_steps: int = 1_000_000
+    """Environment steps (summed over all envs) after which training stops."""
+    steps_per_iteration: int = 8192
+    """Env steps per driver iteration, summed over all envs. TRPO: the on-policy batch of one update
+    (split evenly over the envs, so it must be a multiple of workers.num_workers * envs_per_worker).
+    DDPG: env steps between two logging/checkpoint iterations of the asynchronous loop."""
+    seed: int = 0
+    """Base seed. Env k of worker i is reset with ``seed + i * K + k`` (K = ``workers.envs_per_worker``);
+    every other random stream (policy noise, exploration, the learner, evaluation) is a named stream of
+    this seed (algos/seeding.py). No global random state."""
+    chunk_steps: int = 64
+    """DDPG only: steps per env a worker collects before handing a chunk to the learner."""
+    weight_sync_every: int = 1
+    """DDPG only: a worker pulls fresh actor weights every this many chunks."""
+    device: str = "cpu"
+    """Learner device: ``cpu`` or ``cuda`` (falls back to cpu with a warning when no GPU exists)."""
+    learner_threads: int = 1
+    """torch intra-op threads of the learner. 1 suits TRPO (workers use the cores); DDPG is learner-bound
+    (one gradient step per env step), so a machine with a spare core should give it 2."""
+
+    def __post_init__(self) -> None:
+        check_range("total_steps", self.total_steps, 1, None)
+        check_range("learner_threads", self.learner_threads, 1, 256)
+        check_range("steps_per_iteration", self.steps_per_iteration, 1, None)
+        check_range("seed", self.seed, 0, 2**31 - 1)
+        check_range("chunk_steps", self.chunk_steps, 1, None)
+        check_range("weight_sync_every", self.weight_sync_every, 1, None)
+        check_choice("device", self.device, ("cpu", "cuda"))
+
+
+@dataclass(frozen=True)
+class CheckpointConfig:
+    """When checkpoints are written and how many are kept (see cluster/checkpoint.py)."""
+
+    every: int = 10
+    """Write a checkpoint every this many driver iterations (0: only at the end and on Ctrl-C)."""
+    keep: int = 3
+    """Keep the newest this many checkpoints in run_dir/checkpoints; older ones are deleted."""
+    save_replay_buffer: bool = False
+    """DDPG only: also store the replay buffer (large: obs_dim * capacity * 8 bytes and more) so a
+    resumed run continues with the same data."""
+
+    def __post_init__(self) -> None:
+        check_range("every", self.every, 0, None)
+        check_range("keep", self.keep, 1, None)
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    """Run folder and TensorBoard output."""
+
+    logdir: str = "runs"
+    """Parent folder of the run folders (``runs/<name>-<timestamp>/``); ``tensorboard --logdir runs``."""
+    run_name: str | None = None
+    """Run folder name; ``null`` uses ``<name>-<UTC timestamp>``."""
+    video_every: int = 0
+    """Record an evaluation video (mp4 in run_dir/videos plus a frame image in TensorBoard) every this
+    many iterations; 0 disables videos."""
+    video_steps: int = 500
+    """Length in env steps of each evaluation video."""
+    eval_every: int = 0
+    """Every this many iterations, run ``eval_episodes`` deterministic episodes (no exploration) with the
+    current weights at the curriculum's level and write ``eval/*`` curves at that iteration's env step;
+    0 disables. The evaluation runs in a background thread of the driver, so training goes on."""
+    eval_episodes: int = 5
+    """Episodes per evaluation; episode e is reset with seed ``s + e``, where ``s`` is drawn from the named
+    evaluation stream of ``train.seed`` (algos/seeding.py: far from every training env's seed). The seeds
+    are the same every time, so successive evaluations compare the policies on the same start states."""
+
+    def __post_init__(self) -> None:
+        if not self.logdir:
+            raise ValueError("logdir: '' is empty; give a folder such as runs")
+        if self.run_name is not None and (not self.run_name or "/" in self.run_name):
+            raise ValueError(f"run_name: {self.run_name!r} must be a non-empty name without '/'")
+        check_range("video_every", self.video_every, 0, None)
+        check_range("video_steps", self.video_steps, 1, None)
+        check_range("eval_every", self.eval_every, 0, None)
+        check_range("eval_episodes", self.eval_episodes, 1, 10_000)
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Difficulty schedule: which curriculum object the driver builds (see curricula/)."""
+
+    kind: str = "fixed"
+    """Curriculum kind, one of ``curricula.factory.KINDS`` (``fixed``: every env always gets ``options``)."""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Env reset-options dict of the (initial) level, e.g. ``{slope_deg: 9.0}``; ``{}`` keeps the env's own
+    defaults."""
+    params: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments of the curriculum kind (unused by ``fixed``)."""
+
+    def __post_init__(self) -> None:
+        check_choice("kind", self.kind, sorted(CURRICULUM_KINDS))
+
+
+@dataclass(frozen=True)
+class TransferConfig:
+    """Frozen-layer transfer from another run (thesis section 4.9; see :mod:`algos.transfer`).
+
+    The thesis' last experiment started from the multi-slope policy (4.8), froze its initial layers
+    ("we preserve the intermediate representation of the environment learned previously") and trained
+    only an output part that sees both the frozen features and the raw observation (the residual
+    head). Example (TRPO): ``transfer: {checkpoint: runs/multi_slope, freeze: [pi.net.trunk],
+    residual: true}``.
+
+    The fields are checked when the YAML is loaded (types, names' network prefixes); the checkpoint
+    itself (exists, same algorithm, same observation/action sizes, layer names that exist, same hidden
+    sizes) by :func:`check_transfer`, which ``climb train`` runs before Ray starts and the driver again
+    before any actor starts. It is *not* read at YAML load time so that ``climb eval`` and ``--resume``
+    of a transferred run do not need the source run any more (its weights live in the new checkpoints).
+    """
+
+    checkpoint: str | None = None
+    """Source of the pretrained weights: another run's folder (its newest ``checkpoints/ckpt_*.pt``) or a
+    checkpoint file written by ``cluster/checkpoint.py``, of the same algorithm and the same observation
+    and action sizes. Relative paths are relative to the working directory. ``null``: no transfer."""
+    freeze: tuple[str, ...] = ()
+    """Layers whose parameters never change in this run, by name (prefix match). TRPO: ``pi.net.trunk``
+    (all hidden layers of the policy), ``pi.net.trunk.0`` (its first Linear), ``pi.net.out``, ``pi.log_std``,
+    ``vf.net.trunk``, ...; with ``residual`` the policy's output layer is ``pi.net.head``. DDPG:
+    ``actor.net.trunk``, ``critic.net.trunk.0``, ... Unknown names fail, listing the available ones."""
+    residual: bool = False
+    """Thesis 4.9 residual input: the policy's output becomes ``head([trunk(obs), obs])`` (DDPG: actor and
+    critic), initialised to reproduce the pretrained network exactly, so the trainable head also sees the
+    raw (normalized) observation. Rollout workers build the same structure."""
+    critic: bool = True
+    """Also start the value function (TRPO) / critic (DDPG) from the checkpoint; ``false`` trains a fresh
+    one (its layers cannot then be frozen)."""
+    freeze_normalizer: bool | None = None
+    """Keep the observation statistics copied from the checkpoint fixed during this run, so a frozen layer
+    keeps computing the same features of an observation; ``false`` lets them adapt to the new course.
+    ``null`` (default): fixed exactly when ``freeze`` freezes something. Stored in the run's checkpoints."""
+
+    def __post_init__(self) -> None:
+        if self.checkpoint is not None and not str(self.checkpoint).strip():
+            raise ValueError("checkpoint: '' is empty; give a run folder or a ckpt_*.pt file, or null")
+        if self.checkpoint is None and (self.freeze or self.residual):
+            raise ValueError(
+                f"freeze: {list(self.freeze)!r} / transfer.residual: {self.residual} need "
+                "transfer.checkpoint (a run folder or ckpt_*.pt file to start from); it is null"
+            )
+        if self.checkpoint is None and self.freeze_normalizer is not None:
+            raise ValueError(
+                f"freeze_normalizer: {self.freeze_normalizer} needs transfer.checkpoint (the statistics "
+                "come from it); it is null"
+            )
+        for i, name in enumerate(self.freeze):
+            if not name or name.startswith(".") or name.endswith(".") or " " in name:
+                raise ValueError(f"freeze[{i}]: {name!r} is not a layer name such as pi.net.trunk")
+        if len(set(self.freeze)) != len(self.freeze):
+            raise ValueError(f"freeze: {list(self.freeze)!r} names a layer twice")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether this run starts from a checkpoint."""
+        return self.checkpoint is not None
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The whole experiment. ``algo`` and ``exploration`` hold dataclasses from :mod:`algos.config`."""
+
+    name: str = "experiment"
+    """Experiment name (run folder prefix and TensorBoard text)."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """Environment section."""
+    algo: AlgoSection = field(default_factory=AlgoSection)
+    """Algorithm section (``name`` plus TRPOConfig/DDPGConfig fields)."""
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    """``algos.config.ExplorationConfig``: ``kind`` (``none``, ``gaussian``, ``ou`` or ``polyrl``) and one
+    sub-section of parameters per kind."""
+    workers: WorkersConfig = field(default_factory=WorkersConfig)
+    """Rollout-worker section."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """Training-loop section."""
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    """Checkpoint section."""
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+    """Logging section."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Curriculum section."""
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    """Transfer section (start from another run's weights, freeze layers; off by default)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Total number of environments over all workers."""
+        return self.workers.num_envs
+
+    @property
+    def steps_per_env(self) -> int:
+        """The synchronous loop: steps each env collects per iteration (steps_per_iteration / num_envs)."""
+        return self.train.steps_per_iteration // self.workers.num_envs
+
+

@@ -1,0 +1,113 @@
+"""The driver loops, stepped one at a time in this process (``InlineBackend``: real workers, envs and
+learner, no Ray), and the setup that comes before them."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+torch.set_num_threads(1)
+
+from cluster import registry, tags  # noqa: E402
+from cluster.backend import InlineBackend  # noqa: E402
+from cluster.config import config_from_dict  # noqa: E402
+from cluster.loops import AsyncLoop, SyncLoop, mean_metrics  # noqa: E402
+from cluster.run import Run, prepare  # noqa: E402
+from cluster.tb import read_scalars  # noqa: E402
+
+SMALL = {"hidden_sizes": [16]}
+TRPO = {
+    "env": {"id": "Pendulum-v1"},
+    "algo": {"name": "trpo", "policy_net": SMALL, "value_net": SMALL, "value_epochs": 1},
+    "workers": {"num_workers": 2, "envs_per_worker": 2},
+    "train": {"total_steps": 400, "steps_per_iteration": 200},
+    "checkpoint": {"every": 0},
+}
+DDPG = {
+    "env": {"id": "Pendulum-v1"},
+    "algo": {"name": "ddpg", "actor_net": SMALL, "critic_net": SMALL, "batch_size": 16,
+             "learning_starts": 32},
+    "exploration": {"kind": "gaussian", "gaussian": {"sigma": 0.2}},
+    "workers": {"num_workers": 2, "envs_per_worker": 1},
+    "train": {"total_steps": 200, "steps_per_iteration": 80, "chunk_steps": 20},
+    "checkpoint": {"every": 0},
+}
+
+
+def start(raw: dict, run_dir, resume=None) -> Run:
+    return Run(prepare(config_from_dict(raw), run_dir, resume), InlineBackend(), progress=False)
+
+
+def test_the_registry_names_the_loop_of_each_algorithm():
+    assert registry.entry("trpo").loop_class is SyncLoop and registry.entry("ddpg").loop_class is AsyncLoop
+    with pytest.raises(ValueError, match="algo.name: 'ppo' is not one of 'trpo', 'ddpg'"):
+        registry.entry("ppo")
+
+
+def test_sync_loop_step_is_one_iteration_of_one_batch_per_worker(tmp_path):
+    run = start(TRPO, tmp_path)
+    try:
+        loop = SyncLoop(run)
+        assert loop.steps_per_env == 50 and not loop.done()
+        loop.step()
+        assert (run.counters.iteration, run.counters.total_steps, run.counters.updates) == (1, 200, 1)
+        assert run.learner_get(run.learner.get_weights.remote())[0] == 1  # one update: weights version 1
+        loop.step()
+        assert loop.done() and run.counters.total_steps == 400
+        loop.finish()  # the last update's deferred value fit is logged at its step
+        run.tb.flush()
+        scalars = read_scalars(tmp_path)
+        assert [s for s, _ in scalars[tags.loss_tag("value_loss")]] == [200, 400]
+        assert [s for s, _ in scalars[tags.ENV_STEPS_PER_SEC]] == [200, 400]
+    finally:
+        run.close()
+
+
+def test_async_loop_steps_chunk_by_chunk_and_ends_at_the_total(tmp_path):
+    run = start(DDPG, tmp_path)
+    try:
+        loop = AsyncLoop(run)
+        assert len(loop.in_flight) == 2  # every worker has one chunk in flight from the start
+        loop.step()
+        assert run.counters.total_steps == 20 and run.counters.iteration == 0
+        steps = 1
+        while not loop.done():
+            loop.step()
+            steps += 1
+        loop.finish()
+        # 200 steps in chunks of 20 steps x 1 env: exactly 10 accepted chunks; iterations end every 80 steps
+        assert steps == 10 and run.counters.total_steps == 200 and run.counters.updates == 10
+        assert run.counters.iteration == 3  # at 80, 160 and the last chunk
+        state = run.learner_get(run.learner.state_dict.remote())
+        assert state["algo"]["counters"]["env_steps"] == 200
+    finally:
+        run.close()
+
+
+def test_a_resumed_run_continues_the_counters_and_the_learner(tmp_path):
+    run = start(TRPO, tmp_path)
+    try:
+        SyncLoop(run).step()
+        ckpt = run.checkpoint()
+    finally:
+        run.close()
+    resumed = start(TRPO, tmp_path, resume=ckpt)
+    try:
+        assert resumed.counters.total_steps == 200 and resumed.counters.resumes == 1
+        assert resumed.learner_get(resumed.learner.get_weights.remote())[0] == 1
+        # env seeds of a resume come from a named stream, not the first start's seed
+        assert resumed.setup.worker_spec.base_seed != run.setup.worker_spec.base_seed
+        loop = SyncLoop(resumed)
+        loop.step()
+        assert loop.done() and resumed.counters.iteration == 2
+    finally:
+        resumed.close()
+
+
+def test_mean_metrics_skips_non_finite_values():
+    assert mean_metrics([{"a": 1.0, "b": float("nan")}, {"a": 3.0, "b": 2.0}]) == {"a": 2.0, "b": 2.0}
