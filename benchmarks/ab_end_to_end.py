@@ -8,9 +8,10 @@ invocations, the ratio within one invocation much less. Writes ``benchmarks/resu
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ab_end_to_end.py --base 76c0fd7 --rounds 2 \\
         -- --ddpg-threads 1 --trpo-repeats 3 --ddpg-repeats 2
 
-Everything after ``--`` goes to end_to_end.py unchanged. The worktree (``--worktree``, default
-``../ab-base``) is created when missing and reused otherwise; both sides use this tree's venv, the
-base side with ``PYTHONPATH`` pointing at the worktree (Ray's worker processes inherit it).
+Everything after ``--`` goes to end_to_end.py unchanged. Each side runs from a git worktree at a fixed
+commit (``--base``; ``--head``, default this tree's HEAD), so that editing this tree meanwhile does not
+change what is measured; the worktrees (``../ab-<commit>``) are created when missing and reused. Both
+sides use this tree's venv with ``PYTHONPATH`` pointing at their worktree (Ray's workers inherit it).
 """
 
 from __future__ import annotations
@@ -48,29 +49,34 @@ def run_side(tree: Path, extra: list[str], out: Path) -> dict[str, tuple[float, 
     return parse_ratios(out.read_text())
 
 
+def _short(rev: str) -> str:
+    return subprocess.run(["git", "rev-parse", "--short", rev], cwd=ROOT, check=True, capture_output=True,
+                          text=True).stdout.strip()
+
+
+def _worktree(rev: str) -> Path:
+    """A detached worktree of ``rev`` beside this tree (created when missing)."""
+    tree = ROOT.parent / f"ab-{rev}"
+    if not tree.exists():
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True)
+    return tree
+
+
 def main() -> None:
     argv = sys.argv[1:]
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", required=True, help="commit to compare against")
+    ap.add_argument("--head", default="HEAD", help="commit measured as 'this' (default: HEAD)")
     ap.add_argument("--rounds", type=int, default=2, help="base/this pairs")
-    ap.add_argument("--worktree", default=str(ROOT.parent / "ab-base"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "ab_end_to_end.md"))
     args = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
-    base_tree = Path(args.worktree)
-    if not base_tree.exists():
-        subprocess.run(["git", "worktree", "add", "--detach", str(base_tree), args.base], cwd=ROOT,
-                       check=True)
-    base_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=base_tree, check=True,
-                              capture_output=True, text=True).stdout.strip()
-    this_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, check=True,
-                              capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True,
-                                text=True).stdout.strip())
+    base_rev, this_rev = _short(args.base), _short(args.head)
+    base_tree, this_tree = _worktree(base_rev), _worktree(this_rev)
     results: dict[str, list] = {"base": [], "this": []}
     with tempfile.TemporaryDirectory(prefix="climb_ab_") as tmp:
         for r in range(args.rounds):
-            for side, tree in (("base", base_tree), ("this", ROOT)):
+            for side, tree in (("base", base_tree), ("this", this_tree)):
                 results[side].append(run_side(tree, extra, Path(tmp) / f"{side}_{r}.md"))
                 print(side, r, results[side][-1], flush=True)
     info = machine()
@@ -82,7 +88,7 @@ def main() -> None:
         "",
         f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={info['nproc']}, "
         f"CPU: {info['cpu']}; Python {info['python']}, torch {info['torch']}.",
-        f"Base: `{base_rev}`; this: `{this_rev}`{' plus uncommitted changes' if dirty else ''}. "
+        f"Base: `{base_rev}`; this: `{this_rev}`. "
         f"{args.rounds} rounds, each running `benchmarks/end_to_end.py {shlex.join(extra)}` on the base, "
         "then on this code. Each cell is our driver's ratio against SB3 measured in that same invocation "
         "(ratio of medians / median per-pair ratio), and our env steps/s.",
