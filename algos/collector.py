@@ -43,6 +43,19 @@ from algos import seeding
 from algos.storage import TransitionBatch
 
 
+class LevelRejected(ValueError):
+    """An env refused the reset options (a curriculum level) it was given.
+
+    Attributes:
+        env_index: which of the collector's envs.
+        level: the options it refused.
+    """
+
+    def __init__(self, env_index: int, level: dict, cause: Exception) -> None:
+        super().__init__(f"env {env_index} rejected the level {level!r}: {cause}")
+        self.env_index, self.level, self.cause = env_index, dict(level), str(cause)
+
+
 def _generator(state: dict[str, Any]) -> np.random.Generator:
     """A ``numpy.random.Generator`` continuing a saved ``bit_generator.state``."""
     name = state.get("bit_generator") if isinstance(state, dict) else None
@@ -124,6 +137,8 @@ class Collector:
         self._needs_reset = [True] * self.num_envs
         self._obs = np.zeros((self.num_envs, self.obs_dim), np.float32)
         self._ep: list[dict[str, float]] = [{} for _ in range(self.num_envs)]
+        #: the reset options each env's running episode started with (its curriculum level)
+        self._ep_level: list[dict] = [{} for _ in range(self.num_envs)]
 
     # -- control ------------------------------------------------------------------------------
 
@@ -201,14 +216,20 @@ class Collector:
 
     def _reset_env(self, i: int) -> None:
         opts = self._reset_options[i] or None
-        if self._first_reset[i]:
-            obs, _ = self.envs[i].reset(seed=self.seed + i, options=opts)
-            self._first_reset[i] = False
-        else:
-            obs, _ = self.envs[i].reset(options=opts)
+        try:
+            if self._first_reset[i]:
+                obs, _ = self.envs[i].reset(seed=self.seed + i, options=opts)
+                self._first_reset[i] = False
+            else:
+                obs, _ = self.envs[i].reset(options=opts)
+        except (TypeError, ValueError) as err:
+            if opts is None:
+                raise
+            raise LevelRejected(i, opts, err) from err
         self._obs[i] = np.asarray(obs, np.float32).reshape(-1)
         self._needs_reset[i] = False
         self._ep[i] = {"return": 0.0, "length": 0, "exploratory_steps": 0}
+        self._ep_level[i] = dict(opts or {})
         if self.exploration is not None:
             self.exploration.reset(i)
 
@@ -218,9 +239,10 @@ class Collector:
         Returns:
             batch: :class:`~algos.storage.TransitionBatch` with T = num_steps, N = num_envs.
             episodes: one dict per episode finished during this call: ``return``, ``length``,
-                ``terminated``, ``truncated``, ``unstable``, ``env_index``,
-                ``exploratory_fraction``, every numeric ``info`` value at the episode's last step
-                (e.g. ``success``, ``max_height``, ``max_distance``, ``x_progress``) and, for
+                ``terminated``, ``truncated``, ``unstable``, ``env_index``, ``level`` (the reset
+                options the episode started with), ``exploratory_fraction``, every numeric ``info``
+                value at the episode's last step (e.g. ``success``, ``max_height``, ``max_distance``,
+                ``progress``) and, for
                 every ``info`` key starting with ``reward_``, its episode sum as ``<key>_sum``.
         """
         if isinstance(num_steps, bool) or not isinstance(num_steps, int | np.integer) or num_steps < 1:
@@ -305,6 +327,7 @@ class Collector:
                 "truncated": truncated,
                 "unstable": unstable,
                 "env_index": i,
+                "level": dict(self._ep_level[i]),
                 "exploratory_fraction": float(ep["exploratory_steps"]) / max(length, 1),
             }
         )

@@ -29,6 +29,8 @@ WARMUP = 5
 RESUME = 6
 #: Deterministic evaluation episodes (the driver's ``eval/`` curves): far from any training env seed.
 EVALUATION = 7
+#: A curriculum that draws levels at random (terrain_levels' wrap-around, learning_progress's sampler).
+CURRICULUM = 8
 
 
 def stream(seed: int, key: int, *sub: int) -> np.random.SeedSequence:

@@ -4,8 +4,10 @@ A :class:`Course` is a sequence of segments (:mod:`climb.segments`: flat, slope,
 potholes; the environments of the thesis, sections 4.4-4.9) laid end to end along the world x axis,
 all of the same width (centred on y = 0). Each segment starts where the previous one ended (same x,
 same height), so a course is fully described by its segment parameters. Its terrain is a list of
-solid slabs with an exact height profile (:mod:`climb.geometry`), shared by the MuJoCo builder
-(:mod:`climb.terrain`) and the observation.
+solid slabs with an exact height profile (:mod:`climb.geometry`), laid out by :mod:`climb.layout`
+(fast enough to do per curriculum level) and shared by the MuJoCo builder (:mod:`climb.terrain`) and
+the observation. :meth:`Course.vary` is a curriculum level of a course (slope, grooves, potholes,
+friction).
 
 The segment types and geometry are re-exported here, so ``from climb.courses import Course, Flat``
 keeps working. This module imports nothing but NumPy; it knows nothing of MuJoCo, torch or Ray.
@@ -18,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from climb.geometry import SLAB_THICKNESS, Box, HeightProfile, slab
+from climb.geometry import SLAB_THICKNESS, Box, HeightProfile
+from climb.layout import END_APRON, START_APRON, boxes, layout
 from climb.segments import (
     GROOVE,
     SEGMENT_TYPES,
@@ -34,6 +37,7 @@ from climb.segments import (
     preset_grooves,
     preset_hole_depth,
     segment_from_dict,
+    with_cuts,
 )
 
 __all__ = [
@@ -42,12 +46,6 @@ __all__ = [
     "GroovedSlope", "HeightProfile", "Potholes", "Segment", "Slope", "Steps", "get_course",
     "segment_from_dict",
 ]
-
-#: Level ground added behind x = 0 so the Ant cannot fall off backwards at once (m).
-START_APRON = 2.0
-#: Level ground added after the end of the course, at the final height (m).
-END_APRON = 3.0
-
 
 @dataclass(frozen=True)
 class Course:
@@ -85,34 +83,10 @@ class Course:
                                  f"{[t.__name__ for t in SEGMENT_TYPES.values()]}")
         check_range("Course.width", self.width, 0.0, 100.0)
         check_range("Course.friction", self.friction, 0.0, 10.0)
-        boxes: list[Box] = []
-        x, z = 0.0, 0.0
-        starts, ends, tops = [], [], []
-        uncut: list[Box] = []
-        for i, seg in enumerate(segs):
-            b, x1, z1 = seg.build(x, z, i)
-            boxes += b
-            uncut += seg.build(x, z, i, cut=False)[0]
-            starts.append((x, z))
-            x, z = x1, z1
-            ends.append((x, z))
-        length, end_z = x, z
-        check_range("Course.spawn_x", self.spawn_x, -START_APRON, length, lo_open=False, hi_open=True)
-        aprons = (slab(-START_APRON, 0.0, 0.0, 0.0, START_APRON, 0.0, -SLAB_THICKNESS, -1, "apron"),
-                  slab(length, end_z, 0.0, 0.0, END_APRON, 0.0, -SLAB_THICKNESS, -1, "apron"))
-        boxes = [aprons[0], *boxes, aprons[1]]
-        uncut = [aprons[0], *uncut, aprons[1]]
-        zmin = min(min(v[:, 1].min() for v in (bx.vertices() for bx in boxes)), 0.0)
-        for bx in boxes:
-            tops.append(bx.top_chain()[1].max())
-        object.__setattr__(self, "_layout", {
-            "boxes": boxes, "length": length, "end_height": end_z,
-            "seg_x0": np.array([s[0] for s in starts]), "seg_starts": starts, "seg_ends": ends,
-            "profile": HeightProfile(boxes, below=zmin - 10.0), "top": max(tops),
-            "surface": HeightProfile(uncut, below=zmin - 10.0),
-            "seg_slope": np.array([s.mean_slope_deg if isinstance(s, Steps) else float(s.angle_deg)
-                                   for s in segs]),
-        })
+        lay = layout(segs)
+        check_range("Course.spawn_x", self.spawn_x, -START_APRON, lay["length"], lo_open=False,
+                    hi_open=True)
+        object.__setattr__(self, "_layout", lay)
 
     # --- derived geometry --------------------------------------------------------------------
     @property
@@ -136,7 +110,21 @@ class Course:
 
     def boxes(self) -> list[Box]:
         """All terrain slabs (aprons included), in x order."""
-        return list(self._layout["boxes"])
+        return list(boxes(self._layout))
+
+    def box_roles(self) -> tuple[str, ...]:
+        """The role of each box ("surface", "floor", "apron"), in :meth:`boxes` order."""
+        return self._layout["roles"]
+
+    @property
+    def segment_x0(self) -> np.ndarray:
+        """x where each segment starts, shape (len(segments),). Shared between courses: read only."""
+        return self._layout["seg_x0"]
+
+    def box_array(self) -> np.ndarray:
+        """The boxes as one array, shape (n, 5) (cx, cz, half_length, half_thickness, angle; see
+        :func:`~climb.geometry.box_array`), in :meth:`boxes` order. Shared between courses: read only."""
+        return self._layout["box_array"]
 
     def height(self, x: float | np.ndarray) -> float | np.ndarray:
         """Terrain height at x (exact, see :class:`HeightProfile`)."""
@@ -173,9 +161,33 @@ class Course:
         Grooves made by the presets' rule (0.2 x 0.1 m notches below 36 degrees, 0.3 x 0.3 m footholds from
         36 degrees on; a preset pothole 0.1 m deeper than its grooves) follow that rule at the new angle, so
         ``grooved-18`` set to 45 degrees has ``grooved-45``'s footholds; other grooves are kept."""
-        check_range("slope_deg", angle_deg, -90.0, 90.0, hi_open=True)
-        return replace(self, segments=tuple(s.with_angle(float(angle_deg)) for s in self.segments),
-                       name=f"{self.name}@{float(angle_deg):g}deg")
+        return self.vary(slope_deg=angle_deg)
+
+    def vary(self, slope_deg: float | None = None, groove_depth: float | None = None,
+             groove_spacing: float | None = None, pothole_depth: float | None = None,
+             friction: float | None = None) -> Course:
+        """This course at a curriculum level: each given value replaces the course's own (None keeps it).
+
+        ``slope_deg`` applies first (:meth:`with_slope`'s foothold rule included), then ``groove_depth`` and
+        ``groove_spacing`` set the grooves of every grooved segment (:func:`~climb.segments.is_grooved`) and
+        ``pothole_depth`` the depth of every pothole; ``friction`` the terrain friction. Segments without
+        grooves or potholes are left alone. The course is laid out once, whatever the number of changes.
+        """
+        segs = self.segments
+        parts = []
+        if slope_deg is not None:
+            check_range("slope_deg", slope_deg, -90.0, 90.0, hi_open=True)
+            segs = tuple(s.with_angle(float(slope_deg)) for s in segs)
+            parts.append(f"{float(slope_deg):g}deg")
+        if groove_depth is not None or groove_spacing is not None or pothole_depth is not None:
+            segs = tuple(with_cuts(s, groove_depth, groove_spacing, pothole_depth) for s in segs)
+            cuts = (("groove_depth", groove_depth), ("groove_spacing", groove_spacing),
+                    ("pothole_depth", pothole_depth))
+            parts += [f"{k}={v:g}" for k, v in cuts if v is not None]
+        if not parts and friction is None:
+            return self
+        return replace(self, segments=segs, friction=self.friction if friction is None else friction,
+                       name=f"{self.name}@{','.join(parts)}" if parts else self.name)
 
     def describe(self) -> dict[str, Any]:
         """Human-readable dimensions: dict with name, length, rise, width, friction, segments."""

@@ -1,5 +1,9 @@
 """The Ant climbing environment (Gymnasium API) on any :class:`~climb.courses.Course`.
 
+Long file: one env class, whose reset (options, spawn), step (physics, termination, reward terms,
+info) and level changes share its state; the course geometry, layouts and compiled terrain live in
+their own modules (courses, segments, geometry, layout, terrain).
+
 Reward (the thesis, section 4.5, eq. for the steps/slope experiments)::
 
     r = w_fwd * v_fwd + w_up * v_up - w_ctrl * |u|^2 - w_contact * |clip(f_ext)|^2 + r_healthy
@@ -40,15 +44,37 @@ Time limits are the registration's ``max_episode_steps`` (truncation, never term
   angle (flat and step segments unchanged; preset grooves follow the presets' 36 degree foothold rule,
   :meth:`~climb.courses.Course.with_slope`). ``None`` restores the base course's own angles.
 * ``"friction"``: float in (0, 10]: terrain friction (default: the course's, 1.5). ``None`` restores it.
+* ``"groove_depth"``: float in (0, 0.45] m: the depth of every groove (grooved slopes, and potholes
+  segments with grooves), applied after ``slope_deg`` (so it overrides the foothold rule's depth).
+* ``"groove_spacing"``: float in (w, 100] m, w the widest groove of the course at its current slope:
+  the spacing of those grooves. Changing it changes the number of grooves, hence the terrain's
+  structure: such a level is compiled (below).
+* ``"pothole_depth"``: float in (0, 0.45] m: the depth of every pothole.
 * ``"start_x"``: float: spawn x (``None`` restores the course's ``spawn_x``).
 
-A curriculum level is such a dict, e.g. ``{"slope_deg": 18.0}``.
+Each ``None`` restores the course's own value. A value outside its range, an option the course has
+no segment for (``groove_depth`` on ``slope-18``; also a kept one after a ``"course"`` switch: pass
+``None`` with it) or an unknown key raises ``ValueError`` naming the option, and leaves the env's
+level as it was. A curriculum level is such a dict, e.g. ``{"slope_deg": 18.0, "friction": 0.8}``.
+
+Level changes are cheap: a level whose terrain has the structure of the current one (the same boxes
+in the same roles: a new slope angle, friction, groove or pothole depth) moves the terrain geoms of
+the env's own model in place (:func:`climb.terrain.edit_terrain`: the same model fields and the same
+trajectories as a fresh compile of that level), without compiling. A level of another structure (another
+course, or a ``groove_spacing`` that changes the number of grooves) is compiled (cached per course
+variant, :func:`climb.terrain.compile_course`), and the env keeps the models of its last
+``MODEL_SLOTS`` structures, so alternating between a few courses compiles each of them once.
+
+``info`` at every step (and at reset) carries ``progress``: ``max_distance`` as a fraction of the
+course from the episode's start x to its end, in [0, 1] (1.0 on success), besides positions, heights,
+``max_height``, ``max_distance``, the segment, ``success`` and each reward term.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from collections import OrderedDict
+from numbers import Real
 from typing import Any
 
 import gymnasium
@@ -58,9 +84,12 @@ from gymnasium import spaces
 
 from climb.config import REWARD_MODES, EnvConfig, invalid_option
 from climb.courses import Course, get_course
-from climb.terrain import CompiledCourse, compile_course
+from climb.geometry import SLAB_THICKNESS
+from climb.segments import check_range, is_grooved
+from climb.terrain import CompiledCourse, compile_course, edit_terrain, terrain_signature
 
-__all__ = ["REWARD_MODES", "RESET_OPTION_KEYS", "SPAWN_CLEARANCE", "ClimbAntEnv", "EnvConfig", "reward_terms"]
+__all__ = ["LEVEL_RANGES", "MODEL_SLOTS", "REWARD_MODES", "RESET_OPTION_KEYS", "SPAWN_CLEARANCE",
+           "ClimbAntEnv", "EnvConfig", "reward_terms"]
 
 _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
                  int(mujoco.mjtWarning.mjWARN_BADQVEL))
@@ -68,7 +97,18 @@ _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mj
 _SLOPED_KINDS = ("slope", "grooved-slope", "potholes")
 #: Torso height above the local surface at spawn (the Ant-v5 model's initial 0.75 m).
 SPAWN_CLEARANCE = 0.75
-RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "start_x")
+RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "groove_depth", "groove_spacing", "pothole_depth",
+                     "start_x")
+#: The continuous level options: (low, high, low end open, high end open) of each.
+LEVEL_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "slope_deg": (-90.0, 90.0, True, True),
+    "friction": (0.0, 10.0, True, False),
+    "groove_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
+    "groove_spacing": (0.0, 100.0, True, False),
+    "pothole_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
+}
+#: Models of this many terrain structures are kept per env (the current one included).
+MODEL_SLOTS = 4
 
 try:  # np.interp's Python wrapper (complex-number checks) costs more than the lookup itself
     from numpy._core.multiarray import interp as _interp
@@ -77,10 +117,12 @@ except ImportError:  # pragma: no cover - NumPy < 2
         return np.interp(x, xp, fp, left=left, right=right)
 
 
-def _check_slope(v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not -90.0 < v < 90.0:
-        raise ValueError(f"slope_deg: {v!r} is outside (-90, 90)")
-    return float(v)
+def _check_level_value(name: str, v: Any) -> float:
+    lo, hi, lo_open, hi_open = LEVEL_RANGES[name]
+    if isinstance(v, bool) or not isinstance(v, Real):
+        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        raise ValueError(f"{name}: {v!r} is not a number; allowed: {rng} or None")
+    return check_range(name, v, lo, hi, lo_open=lo_open, hi_open=hi_open)
 
 
 def _check_start_x(x0: float, course: Course) -> None:
@@ -88,10 +130,23 @@ def _check_start_x(x0: float, course: Course) -> None:
         raise ValueError(f"start_x: {x0!r} is outside [-2, {course.length:.3f}) of course {course.name!r}")
 
 
-def _check_friction(v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 10.0:
-        raise ValueError(f"friction: {v!r} is outside (0, 10]")
-    return float(v)
+def _course_level(base: Course, level: dict[str, float | None]) -> Course:
+    """``base`` at ``level`` (the continuous options, each a checked value or None), or ValueError naming
+    the option and the course when the course has nothing that option could change."""
+    grooved = [s for s in base.segments if is_grooved(s)]
+    for name in ("groove_depth", "groove_spacing"):
+        if level[name] is not None and not grooved:
+            raise ValueError(f"{name}: course {base.name!r} has no grooved segment (a grooved slope, or "
+                             f"potholes with grooves); allowed: None")
+    if level["pothole_depth"] is not None and not any(s.kind == "potholes" for s in base.segments):
+        raise ValueError(f"pothole_depth: course {base.name!r} has no potholes; allowed: None")
+    spacing, slope = level["groove_spacing"], level["slope_deg"]
+    if spacing is not None:
+        widest = max((s if slope is None else s.with_angle(slope)).groove_width for s in grooved)
+        if spacing <= widest:
+            raise ValueError(f"groove_spacing: {spacing!r} is outside ({widest:g}, 100]: the grooves of "
+                             f"course {base.name!r} are {widest:g} m wide")
+    return base.vary(**level)
 
 
 def reward_terms(cfg: EnvConfig, dx: float, dz: float, dt: float, action: np.ndarray,
@@ -134,6 +189,9 @@ class ClimbAntEnv(gymnasium.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    #: False: every level change compiles its course variant (cached), as before in-place edits existed;
+    #: for benchmarks and for ruling the edits out when a physics difference is suspected.
+    in_place_edits = True
 
     def __init__(self, course: str | Course | dict = "flat", slope_deg: float | None = None,
                  friction: float | None = None, render_mode: str | None = None, **kwargs: Any) -> None:
@@ -145,12 +203,15 @@ class ClimbAntEnv(gymnasium.Env):
         fps = int(round(1.0 / (0.01 * self.cfg.frame_skip)))
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": fps}
         self._base_course = get_course(course)
-        self._slope_deg = None if slope_deg is None else _check_slope(slope_deg)
-        self._friction = None if friction is None else _check_friction(friction)
-        self._variants: dict[tuple, Course] = {}
+        self._level: dict[str, float | None] = dict.fromkeys(LEVEL_RANGES)
+        for name, v in (("slope_deg", slope_deg), ("friction", friction)):
+            self._level[name] = None if v is None else _check_level_value(name, v)
+        self._variants: OrderedDict[tuple, Course] = OrderedDict()
+        # models of other terrain structures seen before: signature -> (compiled copy, its data, its course)
+        self._models: OrderedDict[tuple, tuple[CompiledCourse, mujoco.MjData, Course]] = OrderedDict()
         self._start_x = self.cfg.start_x
         self._renderer = None
-        self._load_course(self._current_course())
+        self._load_course(self._course_variant(self._base_course, self._level))
 
         n_obs = 27 + 1 + self.cfg.n_terrain_samples + (78 if self.cfg.include_cfrc_ext_in_observation else 0)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
@@ -159,49 +220,72 @@ class ClimbAntEnv(gymnasium.Env):
         self._sample_dx = self.cfg.terrain_sample_spacing * np.arange(0, self.cfg.n_terrain_samples + 1)
         self._init_qpos = self.model.qpos0.copy()
         self._init_qvel = np.zeros(self.model.nv)
+        self._x_start, self._inv_span = 0.0, 0.0
         self._episode_reset_state()
 
     # ---------------------------------------------------------------------------------- course
-    def _current_course(self) -> Course:
-        return self._course_variant(self._base_course, self._slope_deg, self._friction)
-
-    def _course_variant(self, base: Course, slope_deg: float | None, friction: float | None) -> Course:
-        key = (base, slope_deg, friction)
+    def _course_variant(self, base: Course, level: dict[str, float | None]) -> Course:
+        """``base`` at ``level`` (checked option values); ValueError if the course cannot take them."""
+        key = (base, *level.values())
         c = self._variants.get(key)
-        if c is None:  # building a Course computes its height profile: do it once per level
-            c = base
-            if slope_deg is not None:
-                c = c.with_slope(slope_deg)
-            if friction is not None:
-                c = replace(c, friction=friction)
-            if len(self._variants) > 256:
-                self._variants.clear()
+        if c is None:
+            c = _course_level(base, level)
             self._variants[key] = c
+            if len(self._variants) > 64:  # a continuous curriculum rarely repeats a level
+                self._variants.popitem(last=False)
+        else:
+            self._variants.move_to_end(key)
         return c
 
     def _load_course(self, course: Course) -> None:
-        if getattr(self, "course", None) == course:
+        """Make ``course`` the env's terrain: in place when it has the current structure (see the module
+        docstring), else from a kept model of its structure, else compiled."""
+        current = getattr(self, "course", None)
+        if current == course:
             return
-        cc: CompiledCourse = compile_course(course)
+        sig = terrain_signature(course)
+        cc: CompiledCourse | None = getattr(self, "_compiled", None)
+        own = getattr(self, "_owns_model", False)  # a private copy (the compile cache's models are shared)
+        if self.in_place_edits and own and (cc.signature is sig or cc.signature == sig):
+            edit_terrain(cc, course)  # same model and data; the reset's mj_forward places the new terrain
+        else:
+            slot = self._models.pop(sig, None) if self.in_place_edits else None
+            if slot is not None:
+                new_cc, data, at = slot
+                if at != course:
+                    edit_terrain(new_cc, course)
+            else:
+                new_cc = compile_course(course)
+                if self.in_place_edits:
+                    new_cc = new_cc.copy()
+                data = mujoco.MjData(new_cc.model)
+            if own and self.in_place_edits:
+                self._models[cc.signature] = (cc, self.data, current)
+                while len(self._models) > MODEL_SLOTS - 1:
+                    self._models.popitem(last=False)
+            self._set_model(new_cc, data)
+            self._owns_model = self.in_place_edits
         self.course = course
-        self.model = cc.model
-        self.data = mujoco.MjData(cc.model)
-        self._compiled = cc
-        self._torso_geom = cc.torso_geom
-        self._foot_geoms = cc.foot_geoms
         prof = course.profile
         self._xp, self._zp, self._below = prof.xp, prof.zp, prof.below
         self._sxp, self._szp = course.surface_profile.xp, course.surface_profile.zp
-        self._warn_number = self.data.warning.number  # a live view of the per-kind warning counters
-        self._qpos, self._qvel = self.data.qpos, self.data.qvel  # views: valid as long as self.data is
-        self._cfrc_buf = np.empty_like(self.data.cfrc_ext)
-        self._seg_x0 = np.array([course.segment_bounds(i)[0] for i in range(len(course.segments))])
+        self._seg_x0 = course.segment_x0
         self._seg_slope = [course.segment_slope_deg(i) for i in range(len(course.segments))]
         # cos of the surface angle under each segment: the health check measures the torso's height along
         # the surface normal (a standing Ant is 0.75 m from a 45 degree slope but 1.06 m above it)
         self._seg_cos = [math.cos(math.radians(seg.angle_deg)) if seg.kind in _SLOPED_KINDS else 1.0
                          for seg in course.segments]
-        if self._renderer is not None:
+
+    def _set_model(self, cc: CompiledCourse, data: mujoco.MjData) -> None:
+        self.model = cc.model
+        self.data = data
+        self._compiled = cc
+        self._torso_geom = cc.torso_geom
+        self._foot_geoms = cc.foot_geoms
+        self._warn_number = self.data.warning.number  # a live view of the per-kind warning counters
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel  # views: valid as long as self.data is
+        self._cfrc_buf = np.empty_like(self.data.cfrc_ext)
+        if self._renderer is not None:  # it was made for the other model
             self._renderer.close()
             self._renderer = None
 
@@ -225,18 +309,18 @@ class ClimbAntEnv(gymnasium.Env):
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTION_KEYS)}")
         # Validate everything before changing anything: a bad option leaves the env's level as it was.
         base = get_course(options["course"]) if "course" in options else self._base_course
-        slope, friction, start_x = self._slope_deg, self._friction, self._start_x
-        if "slope_deg" in options:
-            slope = None if options["slope_deg"] is None else _check_slope(options["slope_deg"])
-        if "friction" in options:
-            friction = None if options["friction"] is None else _check_friction(options["friction"])
+        level = dict(self._level)
+        for name in LEVEL_RANGES.keys() & options.keys():
+            v = options[name]
+            level[name] = None if v is None else _check_level_value(name, v)
+        start_x = self._start_x
         if "start_x" in options:
             start_x = options["start_x"]
             if start_x is not None and (isinstance(start_x, bool) or not isinstance(start_x, (int, float))):
                 raise ValueError(f"start_x={start_x!r} must be a number in [-2, course length) or None")
-        course = self._course_variant(base, slope, friction)
+        course = self._course_variant(base, level)  # also checks kept values against a new course
         _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
-        self._base_course, self._slope_deg, self._friction, self._start_x = base, slope, friction, start_x
+        self._base_course, self._level, self._start_x = base, level, start_x
         self._load_course(course)
 
     def _episode_reset_state(self) -> None:
@@ -280,6 +364,8 @@ class ClimbAntEnv(gymnasium.Env):
         self._x_start = float(self._qpos[0])
         self._max_height = float(self._qpos[2])
         self._success_x = course.length
+        span = course.length - self._x_start
+        self._inv_span = 1.0 / span if span > 1e-9 else 1e12  # spawned at the end: any progress is all of it
         self._hrange = self.cfg.healthy_height_range
         self._dt = self.dt
         info = self._info_base(float(self._qpos[0]), float(self._qpos[2]))
@@ -326,7 +412,8 @@ class ClimbAntEnv(gymnasium.Env):
         return {"x_position": x, "x_progress": x - self._x_start, "height": z, "terrain_height": terrain,
                 "surface_height": surface, "height_above_terrain": z - surface,
                 "max_height": self._max_height,
-                "max_distance": self._max_distance, "segment_index": seg,
+                "max_distance": self._max_distance, "progress": min(1.0, self._max_distance * self._inv_span),
+                "segment_index": seg,
                 "segment_slope_deg": self._seg_slope[seg]}
 
     def step(self, action):
@@ -373,6 +460,8 @@ class ClimbAntEnv(gymnasium.Env):
         info = self._info_base(x, z, float(hs[0]), sfc, seg)
         info.update(terms)
         info["success"] = bool(success)
+        if success:
+            info["progress"] = 1.0
         info["unstable"] = False
         info["torso_contact"] = torso_contact
         info["healthy"] = healthy

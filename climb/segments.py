@@ -147,7 +147,7 @@ def _groove_cuts(length: float, spacing: float, width: float, depth: float,
     while k * spacing + 0.5 * width <= length - spacing * 0.5 + 1e-9:
         c = k * spacing
         a, b = c - 0.5 * width, c + 0.5 * width
-        if all(b + margin <= lo or a - margin >= hi for lo, hi in blocked):
+        if not blocked or all(b + margin <= lo or a - margin >= hi for lo, hi in blocked):
             cuts.append((a, b, depth))
         k += 1
     return cuts
@@ -323,6 +323,29 @@ class Potholes:
         holes = f"{self.count} hole{'s' if self.count != 1 else ''}"
         return (f"Potholes({self.angle_deg:g} deg, length={self.length:g} m, {holes} "
                 f"{self.hole_length:g} m long x {self.depth:g} m deep{g})")
+
+
+def is_grooved(seg: Segment) -> bool:
+    """Whether a segment has grooves: a :class:`GroovedSlope`, or :class:`Potholes` with grooves
+    (``groove_spacing > 0``)."""
+    return seg.kind == "grooved-slope" or (seg.kind == "potholes" and seg.groove_spacing > 0)
+
+
+def with_cuts(seg: Segment, groove_depth: float | None = None, groove_spacing: float | None = None,
+              pothole_depth: float | None = None) -> Segment:
+    """``seg`` with its grooves (if it has any) and potholes (if it is :class:`Potholes`) changed.
+
+    None keeps a value; the segment's own validation applies (e.g. grooves narrower than their spacing).
+    """
+    changes: dict[str, float] = {}
+    if is_grooved(seg):
+        if groove_depth is not None:
+            changes["groove_depth"] = float(groove_depth)
+        if groove_spacing is not None:
+            changes["groove_spacing"] = float(groove_spacing)
+    if seg.kind == "potholes" and pothole_depth is not None:
+        changes["depth"] = float(pothole_depth)
+    return replace(seg, **changes) if changes else seg
 
 
 Segment = Flat | Slope | GroovedSlope | Steps | Potholes

@@ -38,7 +38,7 @@ import ray
 import torch
 
 from algos import seeding
-from algos.collector import Collector
+from algos.collector import Collector, LevelRejected
 from algos.exploration import make_exploration
 from algos.storage import TransitionBatch
 from cluster import tags
@@ -50,6 +50,7 @@ from cluster.build import (
     make_worker_policy,
     resolve_device,
 )
+from cluster.errors import LevelRejectedError
 
 #: ``num_returns`` for :meth:`RolloutWorker.sample` when called through Ray: the batch and the small meta dict
 #: travel as separate objects, so the driver can read the meta without pulling the batch through itself and
@@ -142,7 +143,13 @@ class RolloutWorker:
         if num_steps < 1:
             raise ValueError(f"sample: num_steps must be >= 1, got {num_steps}")
         t0 = time.perf_counter()
-        batch, episodes = self.collector.collect(num_steps)
+        first_env = self.worker_index * self.spec.num_envs
+        try:
+            batch, episodes = self.collector.collect(num_steps)
+        except LevelRejected as err:
+            raise LevelRejectedError(
+                f"curriculum: {self.spec.env_id} rejected the level {err.level!r} of env "
+                f"{first_env + err.env_index} (worker {self.worker_index}): {err.cause}") from None
         unstable_total = int(self.collector.unstable_resets)
         meta = {
             "worker_index": self.worker_index,
@@ -150,7 +157,7 @@ class RolloutWorker:
             "pid": os.getpid(),
             "weights_version": self.weights_version,
             "steps": int(num_steps * self.spec.num_envs),
-            "episodes": [_plain(e) for e in episodes],
+            "episodes": [dict(_plain(e), env_id=first_env + int(e["env_index"])) for e in episodes],
             "unstable_resets": unstable_total - self._reported_unstable,
             "sample_time": time.perf_counter() - t0,
         }

@@ -28,6 +28,7 @@ from algos.exploration import make_exploration
 from cluster import registry
 from cluster.errors import ConfigError
 from cluster.sections import EnvConfig, ExperimentConfig
+from curricula.base import Curriculum
 from curricula.factory import make_curriculum
 
 __all__ = [
@@ -35,12 +36,14 @@ __all__ = [
     "LearnerSpec",
     "WorkerSpec",
     "check_env",
+    "check_levels",
     "check_spaces",
     "env_seed_base",
     "env_spaces",
     "learner_spec",
     "make_algorithm",
     "make_env",
+    "make_run_curriculum",
     "make_worker_policy",
     "resolve_device",
     "worker_spec",
@@ -71,7 +74,8 @@ def make_env(env_cfg: EnvConfig, **extra: Any) -> gymnasium.Env:
     Raises:
         ConfigError: ``env.id`` is not a registered id, or ``gymnasium.make`` rejects ``env.kwargs``.
     """
-    if env_cfg.id not in gymnasium.envs.registry:
+    # an id with a module prefix ("pkg.mod:Env-v0") is registered by importing that module, in make
+    if ":" not in env_cfg.id and env_cfg.id not in gymnasium.envs.registry:
         close = difflib.get_close_matches(env_cfg.id, list(gymnasium.envs.registry), n=3)
         hint = f" (close: {', '.join(close)})" if close else ""
         raise ConfigError(f"env.id: {env_cfg.id!r} is not a registered Gymnasium id{hint}")
@@ -93,23 +97,38 @@ def env_spaces(env_id: str, env_kwargs: dict[str, Any]) -> tuple[int, int, np.nd
     return obs_dim, int(low.shape[0]), low, high
 
 
+def make_run_curriculum(cfg: ExperimentConfig) -> Curriculum:
+    """The run's curriculum: ``curriculum.kind`` with its sub-section, for all the run's envs."""
+    c = cfg.curriculum
+    try:
+        return make_curriculum(c.kind, c.params, cfg.workers.num_envs, value_key=c.value_key,
+                               seed=seeding.int_seed(cfg.train.seed, seeding.CURRICULUM))
+    except ValueError as err:
+        raise ConfigError(f"curriculum.{c.kind}: {err}") from None
+
+
+def check_levels(cfg: ExperimentConfig, env: gymnasium.Env, curriculum: Curriculum) -> None:
+    """Reset ``env`` at every level the curriculum can hand out; a level it refuses is a ConfigError
+    naming the level and the env."""
+    for level in curriculum.all_levels():
+        try:
+            env.reset(seed=cfg.train.seed, options=level or None)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"curriculum.{cfg.curriculum.kind}: {cfg.env.id} rejected the level {level!r}: "
+                              f"{err}") from None
+
+
 def check_env(cfg: ExperimentConfig) -> None:
-    """Build one env of the config and reset it at the curriculum's first level, then close it; check
+    """Build one env of the config and reset it at every level of the curriculum, then close it; check
     that the exploration suits its action space (:func:`check_spaces`).
 
     The CLI calls this before starting Ray, so a misspelt env kwarg or reset option is a one-line
     :class:`ConfigError` instead of a traceback from inside an actor.
     """
-    try:
-        curriculum = make_curriculum(cfg.curriculum.kind, cfg.curriculum.options, cfg.curriculum.params)
-        level = curriculum.level_for(0)
-    except ValueError as err:
-        raise ConfigError(f"curriculum: {err}") from None
+    curriculum = make_run_curriculum(cfg)
     env = make_env(cfg.env)
     try:
-        env.reset(seed=cfg.train.seed, options=level or None)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"curriculum.options: {cfg.env.id} rejected the level {level!r}: {err}") from None
+        check_levels(cfg, env, curriculum)
     finally:
         env.close()
     check_spaces(cfg, env_spaces(cfg.env.id, dict(cfg.env.kwargs)))

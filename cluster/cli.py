@@ -3,7 +3,8 @@
 Subcommands::
 
     climb train CONFIG [--set KEY=VALUE ...] [--address ADDR] [--logdir DIR] [--resume RUN] [--no-progress]
-    climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET] [--video out.mp4] [--seed S]
+    climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET] [--level KEY=VALUE ...] [--video out.mp4]
+               [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
 
@@ -132,13 +133,28 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")
+    if args.video_frames < 1:
+        raise _UsageError(f"--video-frames: {args.video_frames} is outside [1, inf)")
     try:
+        level = dict(_parse_level(item) for item in args.level)
         result = ev.evaluate(args.path, episodes=args.episodes, course=args.course, video=args.video,
+                             level=level, video_frames=args.video_frames,
                              seed=args.seed)
     except ValueError as err:  # bad --course for this run, ... (ConfigError is a ValueError too)
         raise _UsageError(str(err)) from None
     print(ev.format_report(result))
     return 0
+
+
+def _parse_level(text: str) -> tuple[str, Any]:
+    """``"slope_deg=36"`` -> ``("slope_deg", 36)`` (the value is YAML, as with --set)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise _UsageError(f"--level {text!r}: expected KEY=VALUE, e.g. --level slope_deg=36")
+    try:
+        return key.strip(), yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise _UsageError(f"--level {text!r}: {raw!r} is not a YAML value") from None
 
 
 def _print_summary(title: str, result: Any, first: Sequence[str] = ()) -> None:
@@ -202,7 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run folder (its newest checkpoint) or checkpoint file")
     p.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
     p.add_argument("--course", default=None, help="course preset to evaluate on (default: the trained env)")
-    p.add_argument("--video", default=None, metavar="OUT.mp4", help="write an mp4 of the first episode")
+    p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
+                   help="reset option laid over the run's level, e.g. --level slope_deg=36 (repeatable)")
+    p.add_argument("--video", default=None, metavar="OUT.mp4",
+                   help="write an mp4 of the episodes, one after the other, up to --video-frames frames")
+    p.add_argument("--video-frames", type=int, default=600,
+                   help="video length in frames (default 600: 30 s of simulated time for the Ant)")
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
     p.set_defaults(func=_cmd_eval)
 

@@ -1,7 +1,7 @@
 """The training driver: ``train(cfg, run_dir)``, Ray actors in, TensorBoard curves and checkpoints out.
 
 ``train`` connects to Ray (or starts an embedded single-node Ray: local single-node mode), prepares
-the run with no actor started (``cluster.run.prepare``: resumed checkpoint, env spaces, transfer
+the run with no actor started (``cluster.setup.prepare``: resumed checkpoint, env spaces, transfer
 source, actor specs), starts one ``Learner`` and ``workers.num_workers`` ``RolloutWorker`` actors
 (``cluster.run.Run``) and steps the algorithm's driver loop (``cluster.registry`` names it;
 ``cluster.loops`` describes both) until ``train.total_steps``.
@@ -11,7 +11,8 @@ Faults: worker actors are created with ``max_restarts=workers.max_restarts`` and
 re-synchronises a restarted worker (``cluster.pool``). The learner is not restartable: when it dies
 the driver raises :class:`LearnerDiedError` whose message names the last checkpoint and the command
 that resumes from it. Ctrl-C (and SIGTERM, which ``ray job stop`` sends) writes a checkpoint and returns
-normally; losing more workers than allowed writes one and raises :class:`WorkersLostError`.
+normally; losing more workers than allowed writes one and raises :class:`WorkersLostError`, and an env
+that refuses a curriculum level writes one and raises ``LevelRejectedError`` (exit code 2 in the CLI).
 
 Transfer (``transfer:`` in the config, thesis 4.9): a fresh run validates the source checkpoint before
 any actor starts, sends its algorithm state to the learner (``Learner.load_pretrained``: load, optional
@@ -33,9 +34,10 @@ import ray
 
 from cluster import registry
 from cluster.backend import RayBackend
-from cluster.errors import LearnerDiedError, WorkersLostError
-from cluster.run import Run, prepare
+from cluster.errors import LearnerDiedError, LevelRejectedError, WorkersLostError
+from cluster.run import Run
 from cluster.sections import ExperimentConfig
+from cluster.setup import prepare
 
 __all__ = ["LearnerDiedError", "WorkersLostError", "run_loop", "train"]
 
@@ -56,7 +58,7 @@ def run_loop(run: Run) -> bool:
     except KeyboardInterrupt:
         interrupted = True
         log.warning("interrupted: writing a checkpoint before exiting")
-    except WorkersLostError:
+    except (WorkersLostError, LevelRejectedError):
         with contextlib.suppress(Exception):
             run.checkpoint()
         raise

@@ -7,7 +7,7 @@ into one line and exit code 1.
 
 from __future__ import annotations
 
-__all__ = ["CheckpointError", "ConfigError", "LearnerDiedError", "WorkersLostError"]
+__all__ = ["CheckpointError", "ConfigError", "LearnerDiedError", "LevelRejectedError", "WorkersLostError"]
 
 
 class ConfigError(ValueError):
@@ -15,6 +15,14 @@ class ConfigError(ValueError):
 
     The message always starts with the dotted field name (``train.total_steps: ...``) so the CLI can
     print it as a single line.
+    """
+
+
+class LevelRejectedError(ConfigError):
+    """An env refused a curriculum level while training (the run writes a checkpoint and stops).
+
+    Levels are checked against the env before any actor starts (``cluster.build.check_levels``), so this
+    means a level the check could not foresee, e.g. one a scheduler computed during the run.
     """
 
 

@@ -27,11 +27,19 @@ import numpy as np
 
 from algos import seeding
 from climb.courses import PRESETS
-from cluster.build import env_spaces, learner_spec, make_algorithm, make_env, make_worker_policy
+from cluster import tags
+from cluster.build import (
+    env_spaces,
+    learner_spec,
+    make_algorithm,
+    make_env,
+    make_run_curriculum,
+    make_worker_policy,
+)
 from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from cluster.config import config_from_dict
 from cluster.video import write_mp4
-from curricula.factory import make_curriculum
+from curricula.base import level_value
 
 #: Frame size of the videos: small enough to render quickly with software EGL, big enough to watch.
 VIDEO_WIDTH, VIDEO_HEIGHT = 480, 360
@@ -115,6 +123,7 @@ def run_episodes(cfg, policy, episodes: int, seed: int, reset_options: dict | No
                 "return": ret, "length": length,
                 "max_height": best_h if math.isfinite(best_h) else float("nan"),
                 "max_distance": best_d if math.isfinite(best_d) else float("nan"),
+                "progress": float(info.get("progress", float("nan"))),
                 "success": success, "unstable": bool(info.get("unstable", False)),
             })
     finally:
@@ -140,7 +149,8 @@ def load_policy(path: str | Path):
 
 
 def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, video: str | Path | None = None,
-             seed: int = 0) -> dict:
+             seed: int = 0, level: dict[str, Any] | None = None,
+             video_frames: int = MAX_VIDEO_FRAMES) -> dict:
     """Evaluate the policy of a checkpoint.
 
     Args:
@@ -148,9 +158,12 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
         episodes: number of deterministic episodes, >= 1.
         course: climb course preset (``climb.courses.PRESETS``) to evaluate on instead of the run's
             own course/level; only for ``climb/...`` envs.
-        video: mp4 path; when given, the first episode is rendered into it (all episodes count for the
-            statistics).
+        video: mp4 path; when given, the episodes are rendered into it one after the other, up to
+            ``video_frames`` frames (all episodes count for the statistics).
         seed: episode ``e`` is reset with ``seed + e``.
+        level: reset options laid over the level (e.g. ``{"slope_deg": 36.0}``: the steepest slope this
+            policy climbs is found by evaluating at each).
+        video_frames: length of the video in frames (20 per second of simulated time for the Ant).
 
     Returns:
         ``{"episodes", "mean_return", "std_return", "mean_length", "max_height" (mean of the episodes'
@@ -161,12 +174,14 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
         raise ValueError(f"episodes: {episodes!r} is outside [1, inf)")
     cfg, policy, state = load_policy(path)
     options = course_options(course) if course is not None else _saved_level(cfg, state)
+    options = {**options, **(level or {})}
     if course is not None:
         if not cfg.env.id.startswith("climb/"):
             raise ValueError(f"course: {course!r} needs a climb/... env, but the run trained on {cfg.env.id}")
         if course not in PRESETS:
             raise ValueError(f"course: {course!r} is not one of {', '.join(sorted(PRESETS))}")
-    per_episode, frames = run_episodes(cfg, policy, episodes, seed, options, render=video is not None)
+    per_episode, frames = run_episodes(cfg, policy, episodes, seed, options, render=video is not None,
+                                       max_frames=video_frames, render_episodes=episodes)
     video_path = None
     if video is not None and frames is not None:
         env = _make_eval_env(cfg, render=False)
@@ -177,12 +192,12 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     if ckpt.is_dir():
         ckpt = latest_checkpoint(ckpt) or ckpt
     return {"episodes": episodes, **_summarise(per_episode), "video": video_path, "checkpoint": str(ckpt),
-            "course": course, "per_episode": per_episode}
+            "course": course, "level": options, "per_episode": per_episode}
 
 
 def _saved_level(cfg, state: dict) -> dict[str, Any]:
     """The level the checkpoint's curriculum hands env 0 (the config's first level if it does not load)."""
-    curriculum = make_curriculum(cfg.curriculum.kind, cfg.curriculum.options, cfg.curriculum.params)
+    curriculum = make_run_curriculum(cfg)
     try:
         curriculum.load_state_dict(state["curriculum"])
     except (KeyError, ValueError) as err:
@@ -227,10 +242,37 @@ def evaluate_weights(cfg, weights: dict, episodes: int, level: dict | None = Non
     policy = _policy_from_weights(cfg, weights)
     stats, _ = run_episodes(cfg, policy, episodes, eval_seed(cfg.train.seed), level)
     out = {}
-    for key in ("return", "length", "max_height", "max_distance", "success"):
+    for key in ("return", "length", "max_height", "max_distance", "progress", "success"):
         value = _nanmean([float(s[key]) for s in stats])
         if math.isfinite(value):
             out[key] = value
+    return out
+
+
+def evaluate_levels(cfg, weights: dict, episodes: int, levels: list[dict]) -> dict[str, Any]:
+    """:func:`evaluate_weights` at each of ``levels`` (the curriculum's evaluation levels).
+
+    Returns ``{"levels": [(level, means), ...], "mean": means over all levels' episodes weighted
+    equally per level}``.
+    """
+    per_level = [(dict(level), evaluate_weights(cfg, weights, episodes, level or None)) for level in levels]
+    keys = {k for _, means in per_level for k in means}
+    mean = {k: _nanmean([m[k] for _, m in per_level if k in m]) for k in sorted(keys)}
+    return {"levels": per_level, "mean": mean}
+
+
+def eval_scalars(result: dict[str, Any], value_key: str) -> dict[str, float]:
+    """TensorBoard scalars of :func:`evaluate_levels`: the means under ``eval/<stat>``, with several levels
+    also each level's under ``eval/<stat>/<value>`` and the highest level climbed (success >= 0.5)."""
+    out = {tags.EVAL_STAT_TAGS[k]: v for k, v in result["mean"].items()}
+    if len(result["levels"]) > 1:
+        for level, means in result["levels"]:
+            value = level_value(level, value_key)
+            out.update({tags.eval_level_tag(k, value): v for k, v in means.items()})
+    climbed = [level_value(level, value_key) for level, means in result["levels"]
+               if means.get("success", 0.0) >= 0.5]
+    if climbed:
+        out[tags.EVAL_MAX_LEVEL_CLIMBED] = max(climbed)
     return out
 
 
@@ -248,7 +290,8 @@ def format_report(result: dict) -> str:
     lines = [
         f"checkpoint     {result['checkpoint']}",
         f"episodes       {result['episodes']}"
-        + (f" on course {result['course']}" if result["course"] else ""),
+        + (f" on course {result['course']}" if result["course"] else "")
+        + (f" at level {result['level']}" if result.get("level") else ""),
         f"mean return    {result['mean_return']:.2f} (std {result['std_return']:.2f}, "
         f"mean length {result['mean_length']:.0f})",
         f"max height     {result['max_height']:.3f} m (best {result['best_max_height']:.3f})",

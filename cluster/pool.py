@@ -23,7 +23,7 @@ from typing import Any
 from cluster.actors import SAMPLE_NUM_RETURNS, RolloutWorker
 from cluster.backend import RayBackend
 from cluster.build import WorkerSpec
-from cluster.errors import WorkersLostError
+from cluster.errors import LevelRejectedError, WorkersLostError
 
 __all__ = ["WORKER_RECOVERY_TIMEOUT_S", "WorkerPool"]
 
@@ -125,9 +125,15 @@ class WorkerPool:
         """The meta of a finished sample, or None when the batch must be dropped (worker restarted).
 
         A dropped batch means the worker has already been re-synchronised; the caller re-submits.
+
+        Raises:
+            LevelRejectedError: the worker's env refused its curriculum level (one line, without the
+                remote traceback Ray puts around it).
         """
         try:
             meta = self.backend.get(meta_ref)
+        except LevelRejectedError as err:
+            raise LevelRejectedError(str(getattr(err, "cause", err))) from None
         except self.backend.exceptions.RayActorError as err:
             log.warning("worker %d failed during sample (%s); waiting for its restart", i, type(err).__name__)
             self.recover(i)

@@ -17,9 +17,11 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from algos import config as algos_config
 from cluster import registry
-from cluster.builder import field_default
+from cluster.builder import field_default, to_plain
 from cluster.sections import (
     CheckpointConfig,
     CurriculumConfig,
@@ -60,12 +62,10 @@ def _md_default(value: Any) -> str:
         return "`null`"
     if isinstance(value, bool):
         return f"`{str(value).lower()}`"
-    if isinstance(value, (tuple, list)):
-        return "`[" + ", ".join(map(str, value)) + "]`"
+    if isinstance(value, (tuple, list, dict)):  # as a YAML flow value, the way a config file writes it
+        return f"`{yaml.safe_dump(to_plain(value), default_flow_style=True, width=10**6).strip()}`"
     if isinstance(value, str):
         return f"`{value}`" if value else "`''`"
-    if isinstance(value, dict):
-        return "`{}`" if not value else f"`{value}`"
     return f"`{value!r}`"
 
 

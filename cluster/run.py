@@ -1,11 +1,9 @@
-"""One training run: its setup (decided before any actor starts) and the state the loops share.
+"""One training run: the actors and the state the loops share.
 
-:func:`prepare` reads what a run needs and checks it, with no actor started: the resumed checkpoint
-(if any), the env's spaces, the transfer source, the actor specs. It returns a frozen :class:`RunSetup`.
-:class:`Run` then starts the learner and the worker pool through a backend (``cluster.backend``),
-restores a resumed run's state or applies the transfer, and offers the loops (``cluster.loops``) what
-they share: counters, curriculum, TensorBoard, evaluations and videos in a background thread,
-checkpoints, and the progress bar.
+:class:`Run` starts the learner and the worker pool from a :class:`~cluster.setup.RunSetup` through a
+backend (``cluster.backend``), restores a resumed run's state or applies the transfer, and offers the
+loops (``cluster.loops``) what they share: counters, curriculum and its per-level statistics,
+TensorBoard, evaluations and videos in a background thread, checkpoints, and the progress bar.
 
 Files in ``run_dir``: TensorBoard event files, ``checkpoints/``, ``videos/`` and ``workers.json``
 (pids of the learner and of every worker incarnation: what an operator, or the fault tests, kill).
@@ -21,150 +19,27 @@ import logging
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from algos.transfer import is_residual_state
-from cluster import registry, tags
+from cluster import tags
 from cluster.actors import Learner
-from cluster.build import LearnerSpec, WorkerSpec, check_spaces, env_spaces, learner_spec, worker_spec
-from cluster.checkpoint import (
-    CheckpointError,
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-    set_aside_newer,
-)
+from cluster.build import make_run_curriculum
+from cluster.checkpoint import save_checkpoint
 from cluster.config import config_to_dict
 from cluster.errors import LearnerDiedError
-from cluster.evaluate import evaluate_weights, record_policy_video
+from cluster.evaluate import eval_scalars, evaluate_levels, record_policy_video
 from cluster.pool import WorkerPool
-from cluster.sections import ExperimentConfig
+from cluster.setup import Counters, RunSetup
 from cluster.tb import TBLogger
-from cluster.transfer import TransferSource, prepare_transfer
-from curricula.factory import make_curriculum
+from curricula.stats import LevelStats
 
-__all__ = ["Counters", "Run", "RunSetup", "prepare"]
+__all__ = ["BackgroundJobs", "Run"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Counters:
-    """Everything the driver counts; checkpointed and continued on resume."""
-
-    iteration: int = 0
-    total_steps: int = 0
-    episodes: int = 0
-    updates: int = 0
-    worker_restarts: int = 0
-    unstable_resets: int = 0
-    resumes: int = 0
-    wall_time: float = 0.0
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Counters:
-        known = {k: d[k] for k in asdict(cls()) if k in d}
-        c = cls(**known)
-        c.wall_time = float(c.wall_time)
-        for k in asdict(c):
-            if k != "wall_time":
-                setattr(c, k, int(getattr(c, k)))
-        return c
-
-
-# -- setup -------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RunSetup:
-    """What a run is, decided before any actor starts (see :func:`prepare`).
-
-    Attributes:
-        cfg, run_dir: the validated config and the run folder.
-        resume_state: the checkpoint a resumed run continues from (None: a fresh run).
-        counters: the counters the run starts from (a resume's, with ``resumes`` counted up).
-        last_checkpoint: the newest checkpoint of the run so far (named when the learner dies).
-        spaces: ``(obs_dim, act_dim, action_low, action_high)`` of the env.
-        transfer: the validated transfer source of a fresh run with ``transfer.checkpoint`` (else None).
-        worker_spec, learner_spec: what the actors are built from.
-    """
-
-    cfg: ExperimentConfig
-    run_dir: Path
-    resume_state: dict | None
-    counters: dict[str, float]
-    last_checkpoint: Path | None
-    spaces: tuple[int, int, np.ndarray, np.ndarray]
-    transfer: TransferSource | None
-    worker_spec: WorkerSpec
-    learner_spec: LearnerSpec
-
-
-def check_resumable(cfg: ExperimentConfig, state: dict, path: Path) -> None:
-    """A checkpoint of this driver, of the same algorithm as ``cfg``."""
-    for key in ("counters", "learner", "curriculum", "config"):
-        if key not in state:
-            raise CheckpointError(f"{path}: not a training checkpoint of this driver (no {key!r} entry)")
-    saved_algo = state["config"].get("algo", {}).get("name")
-    if saved_algo != cfg.algo.name:
-        raise ValueError(
-            f"algo.name: {cfg.algo.name!r} does not match the checkpoint's {saved_algo!r} ({path}); "
-            "resume with the config the run was started with"
-        )
-
-
-def _load_resume(cfg: ExperimentConfig, run_dir: Path, resume: Path) -> tuple[dict, Path | None]:
-    """The resumed checkpoint's state and path; the run's newer checkpoints are set aside."""
-    state = load_checkpoint(resume)
-    check_resumable(cfg, state, resume)
-    # resuming an older checkpoint of this run: its newer ones belong to the abandoned branch
-    moved = set_aside_newer(run_dir, int(state["counters"].get("iteration", 0)))
-    if moved is not None:
-        log.warning("resuming iteration %d: the run's newer checkpoints were moved to %s",
-                    state["counters"].get("iteration", 0), moved)
-    return state, latest_checkpoint(resume) if resume.is_dir() else resume
-
-
-def _actor_is_residual(algo: str, algo_state: dict) -> bool:
-    """Whether a checkpointed algorithm's policy carries the transfer's residual head."""
-    actor = algo_state.get(registry.entry(algo).algorithm_class.policy_root)
-    return isinstance(actor, dict) and is_residual_state(actor)
-
-
-def prepare(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None) -> RunSetup:
-    """Read and check everything a run needs before any actor starts.
-
-    Raises:
-        CheckpointError: ``resume`` is missing, truncated or foreign.
-        ConfigError: the exploration does not fit the env's action space, or the transfer source is unusable.
-    """
-    resume_state, last = None, latest_checkpoint(run_dir) if run_dir.is_dir() else None
-    counters = Counters()
-    if resume is not None:
-        resume_state, last = _load_resume(cfg, run_dir, resume)
-        counters = Counters.from_dict(resume_state["counters"])
-        counters.resumes += 1
-    spaces = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
-    check_spaces(cfg, spaces)
-    # Transfer (thesis 4.9) only for a fresh run: a resumed one restores the transferred structure
-    # (residual head, frozen names) from its own checkpoint.
-    transfer = prepare_transfer(cfg, spaces=spaces) if resume_state is None else None
-    if resume_state is None:
-        residual = transfer is not None and transfer.residual
-    else:
-        residual = _actor_is_residual(cfg.algo.name, resume_state["learner"].get("algo", {}))
-    return RunSetup(cfg=cfg, run_dir=run_dir, resume_state=resume_state, counters=counters.to_dict(),
-                    last_checkpoint=last, spaces=spaces, transfer=transfer,
-                    worker_spec=worker_spec(cfg, counters.resumes, residual),
-                    learner_spec=learner_spec(cfg, spaces))
 
 
 # -- the run -----------------------------------------------------------------------------------------
@@ -220,8 +95,8 @@ class Run:
         self.counters = Counters.from_dict(setup.counters)
         self._restarts_at_start = self.counters.worker_restarts
         self.last_checkpoint = setup.last_checkpoint
-        self.curriculum = make_curriculum(self.cfg.curriculum.kind, self.cfg.curriculum.options,
-                                          self.cfg.curriculum.params)
+        self.curriculum = make_run_curriculum(self.cfg)
+        self.level_stats = LevelStats(self.cfg.curriculum.value_key, bin_width=self.curriculum.value_bin)
         self.transfer = setup.transfer
         self.frozen: list[str] = []
         self.learner, self.pool = None, None
@@ -262,7 +137,7 @@ class Run:
                                backend=self.backend)
         if setup.resume_state is not None:
             self._restore(setup.resume_state)
-        self.pool.set_levels(self.curriculum.levels(cfg.workers.num_envs))
+        self.pool.set_levels(self.curriculum.levels())
 
     def _apply_transfer(self) -> None:
         tr = self.cfg.transfer
@@ -275,7 +150,13 @@ class Run:
     def _restore(self, state: dict) -> None:
         self.learner_get(self.learner.load_state_dict.remote(state["learner"]))
         self.frozen = self.learner_get(self.learner.frozen_parameters.remote())
-        self.curriculum.load_state_dict(state["curriculum"])
+        try:
+            self.curriculum.load_state_dict(state["curriculum"])
+        except (KeyError, ValueError) as err:  # another curriculum or env count than the checkpoint's
+            log.warning("the checkpoint's curriculum state does not fit this run (%s); the curriculum starts "
+                        "from its first levels", err)
+        if state.get("curriculum_stats"):
+            self.level_stats.load_state_dict(state["curriculum_stats"])
         if state.get("workers"):
             self.pool.load_states(state["workers"])
 
@@ -353,8 +234,20 @@ class Run:
         return episodes
 
     def curriculum_step(self, episodes: list[dict]) -> None:
-        self.curriculum.update(episodes)
-        self.pool.set_levels(self.curriculum.levels(self.cfg.workers.num_envs))
+        """Feed the finished episodes to the curriculum and the per-level statistics; send the levels."""
+        self.curriculum.update(episodes, self.counters.total_steps)
+        self.level_stats.record(episodes, self.counters.total_steps)
+        self.pool.set_levels(self.curriculum.levels())
+
+    def _curriculum_scalars(self) -> dict[str, float]:
+        values = self.curriculum.values()
+        out = {tags.CURRICULUM_LEVEL_MEAN: float(np.mean(values)), tags.CURRICULUM_LEVEL_MIN: min(values),
+               tags.CURRICULUM_LEVEL_MAX: max(values),
+               tags.CURRICULUM_HIGHEST_PASSED: self.level_stats.highest_passed}
+        rates = self.level_stats.success_rates()
+        out.update({tags.curriculum_success_tag(v): rate for v, rate in rates.items()})
+        out.update({tags.curriculum_metric_tag(k): v for k, v in self.curriculum.metrics().items()})
+        return out
 
     def log_iteration(self, episodes: list[dict], metrics: dict[str, float], update_time: float,
                       iteration_time: float, steps: int, alive: int) -> None:
@@ -365,9 +258,12 @@ class Run:
             self.last_episode_means = means
         self.recent_returns.extend(float(ep["return"]) for ep in episodes if "return" in ep)
         sps = steps / iteration_time if iteration_time > 0 else float("nan")
+        curriculum = self._curriculum_scalars()
+        for value, passed_at in self.level_stats.newly_passed():
+            self.tb.scalar(tags.curriculum_first_passed_tag(value), passed_at, passed_at)
         self.tb.scalars({
+            **curriculum,
             tags.EPISODES: c.episodes,
-            tags.CURRICULUM_LEVEL: self.curriculum.level_value,
             tags.ENV_STEPS_PER_SEC: sps,
             tags.LEARNER_UPDATE_SEC: update_time,
             tags.ITERATION_SEC: iteration_time,
@@ -380,7 +276,7 @@ class Run:
             ret = float(np.mean(self.recent_returns)) if self.recent_returns else float("nan")
             self.pbar.n = min(step, self.pbar.total)
             self.pbar.set_postfix({"steps/s": f"{sps:.0f}", "return": f"{ret:.1f}",
-                                   "level": f"{self.curriculum.level_value:g}"}, refresh=True)
+                                   "level": f"{curriculum[tags.CURRICULUM_LEVEL_MEAN]:.3g}"}, refresh=True)
 
     def show_progress(self, pending_steps: int) -> None:
         """Move the bar as batches arrive (a TRPO iteration of the default config takes many seconds)."""
@@ -417,9 +313,9 @@ class Run:
         """
         self.poll_background()
         if self._due(self.cfg.logging.eval_every):
-            self.background.start("evaluation", self.counters.total_steps, evaluate_weights, self.cfg,
+            self.background.start("evaluation", self.counters.total_steps, evaluate_levels, self.cfg,
                                   self.current_weights(), self.cfg.logging.eval_episodes,
-                                  self.curriculum.level_for(0))
+                                  self.curriculum.eval_levels())
 
     def poll_background(self, wait: bool = False) -> None:
         """Write the finished evaluations and videos, oldest first (``wait``: wait for all of them)."""
@@ -428,8 +324,8 @@ class Run:
                 if result is not None:
                     self.tb.video(result, step)
             else:
-                self.tb.scalars({tags.EVAL_STAT_TAGS[k]: v for k, v in result.items()}, step)
-                self.last_eval = dict(result, step=step)
+                self.tb.scalars(eval_scalars(result, self.cfg.curriculum.value_key), step)
+                self.last_eval = dict(result["mean"], step=step)
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
         if force or self._due(self.cfg.checkpoint.every):
@@ -446,6 +342,7 @@ class Run:
             "counters": self.counters.to_dict(),
             "learner": learner_state,
             "curriculum": self.curriculum.state_dict(),
+            "curriculum_stats": self.level_stats.state_dict(),
             "workers": self.pool.get_states(),
         }
         self.last_checkpoint = save_checkpoint(self.run_dir, self.counters.iteration, state,

@@ -13,11 +13,18 @@ The sections owned by the algorithms (``algo`` and ``exploration``) are dataclas
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from algos.checks import check_choice, check_range
 from algos.config import ExplorationConfig
 from cluster import registry
+from curricula.config import (
+    FixedConfig,
+    LearningProgressConfig,
+    ScheduleConfig,
+    TerrainLevelsConfig,
+    ThresholdConfig,
+)
 from curricula.factory import KINDS as CURRICULUM_KINDS
 
 __all__ = [
@@ -173,8 +180,9 @@ class LoggingConfig:
     """Length in env steps of each evaluation video."""
     eval_every: int = 0
     """Every this many iterations, run ``eval_episodes`` deterministic episodes (no exploration) with the
-    current weights at the curriculum's level and write ``eval/*`` curves at that iteration's env step;
-    0 disables. The evaluation runs in a background thread of the driver, so training goes on."""
+    current weights at each of the curriculum's evaluation levels and write ``eval/*`` curves at that
+    iteration's env step; 0 disables. The evaluation runs in a background thread of the driver, so
+    training goes on."""
     eval_episodes: int = 5
     """Episodes per evaluation; episode e is reset with seed ``s + e``, where ``s`` is drawn from the named
     evaluation stream of ``train.seed`` (algos/seeding.py: far from every training env's seed). The seeds
@@ -193,18 +201,42 @@ class LoggingConfig:
 
 @dataclass(frozen=True)
 class CurriculumConfig:
-    """Difficulty schedule: which curriculum object the driver builds (see curricula/)."""
+    """Difficulty schedule: which curriculum the driver builds (curricula/), and one sub-section of
+    parameters per kind (only ``kind``'s is used). A level is an env reset-options dict such as
+    ``{slope_deg: 18.0}``; every level a curriculum can hand out is checked against the env before any
+    actor starts."""
+
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {"options": "fixed.level", "params": "<kind> (one sub-section "
+                                              "per kind, e.g. curriculum.threshold.window)"}
 
     kind: str = "fixed"
-    """Curriculum kind, one of ``curricula.factory.KINDS`` (``fixed``: every env always gets ``options``)."""
-    options: dict[str, Any] = field(default_factory=dict)
-    """Env reset-options dict of the (initial) level, e.g. ``{slope_deg: 9.0}``; ``{}`` keeps the env's own
-    defaults."""
-    params: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments of the curriculum kind (unused by ``fixed``)."""
+    """Curriculum kind: ``fixed`` (one level for every env), ``threshold`` (advance through a list of
+    levels when a statistic reaches a threshold), ``terrain_levels`` (a level per env, promoted and
+    demoted by its own episodes), ``schedule`` (levels by env step) or ``learning_progress`` (continuous
+    levels where the learning progress is high, ALP-GMM)."""
+    value_key: str = "slope_deg"
+    """The level option that ``curriculum/level_*`` curves, the per-level statistics and the progress bar
+    show (a level without it counts as 0)."""
+    fixed: FixedConfig = field(default_factory=FixedConfig)
+    """Parameters of kind ``fixed``."""
+    threshold: ThresholdConfig = field(default_factory=ThresholdConfig)
+    """Parameters of kind ``threshold``."""
+    terrain_levels: TerrainLevelsConfig = field(default_factory=TerrainLevelsConfig)
+    """Parameters of kind ``terrain_levels``."""
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    """Parameters of kind ``schedule``."""
+    learning_progress: LearningProgressConfig = field(default_factory=LearningProgressConfig)
+    """Parameters of kind ``learning_progress``."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, sorted(CURRICULUM_KINDS))
+        if not isinstance(self.value_key, str) or not self.value_key:
+            raise ValueError(f"value_key: {self.value_key!r} must be an option name such as slope_deg")
+
+    @property
+    def params(self) -> Any:
+        """The config dataclass of ``kind``."""
+        return getattr(self, self.kind)
 
 
 @dataclass(frozen=True)

@@ -17,12 +17,34 @@ MAX_DISTANCE = "charts/max_distance"
 """Furthest progress along the course (m)."""
 SUCCESS_RATE = "charts/success_rate"
 """Fraction of episodes that reached the top of the course."""
+PROGRESS = "charts/progress"
+"""Furthest distance reached as a fraction of the course from the spawn (climb envs), episode mean."""
 EPISODES = "charts/episodes"
 """Cumulative number of finished episodes."""
 
-# Curriculum.
-CURRICULUM_LEVEL = "curriculum/level"
-"""``Curriculum.level_value`` (e.g. the slope angle in degrees)."""
+# Curriculum (``curriculum.value_key`` of each env's level, e.g. the slope angle in degrees).
+CURRICULUM_LEVEL_MEAN = "curriculum/level_mean"
+"""Mean over the envs of their current level's value."""
+CURRICULUM_LEVEL_MIN = "curriculum/level_min"
+CURRICULUM_LEVEL_MAX = "curriculum/level_max"
+CURRICULUM_HIGHEST_PASSED = "curriculum/highest_passed"
+"""The highest level value at which a training episode has succeeded so far."""
+CURRICULUM_PREFIX = "curriculum/"
+
+
+def curriculum_success_tag(value: float) -> str:
+    """Success rate of the last episodes at the level of this value: ``curriculum/success_rate/18``."""
+    return f"{CURRICULUM_PREFIX}success_rate/{value:g}"
+
+
+def curriculum_first_passed_tag(value: float) -> str:
+    """Written once, when an episode at this level first succeeds; its value is that env step."""
+    return f"{CURRICULUM_PREFIX}first_passed_step/{value:g}"
+
+
+def curriculum_metric_tag(name: str) -> str:
+    """A curriculum kind's own metric (``Curriculum.metrics()``): ``curriculum/<name>``."""
+    return CURRICULUM_PREFIX + name
 
 # Speed.
 ENV_STEPS_PER_SEC = "perf/env_steps_per_sec"
@@ -46,13 +68,24 @@ EVAL_RETURN = "eval/episodic_return"
 EVAL_LENGTH = "eval/episodic_length"
 EVAL_MAX_HEIGHT = "eval/max_height"
 EVAL_MAX_DISTANCE = "eval/max_distance"
+EVAL_PROGRESS = "eval/progress"
 EVAL_SUCCESS_RATE = "eval/success_rate"
 """Fraction of evaluation episodes that reached the top (written only for envs that report success)."""
+EVAL_MAX_LEVEL_CLIMBED = "eval/max_level_climbed"
+"""The highest evaluated level value at which at least half of the evaluation episodes succeeded."""
+
+
+def eval_level_tag(stat: str, value: float) -> str:
+    """An evaluation statistic at one of the curriculum's evaluation levels: ``eval/success_rate/36``."""
+    return f"{EVAL_STAT_TAGS[stat]}/{value:g}"
+
+
 EVAL_STAT_TAGS: dict[str, str] = {
     "return": EVAL_RETURN,
     "length": EVAL_LENGTH,
     "max_height": EVAL_MAX_HEIGHT,
     "max_distance": EVAL_MAX_DISTANCE,
+    "progress": EVAL_PROGRESS,
     "success": EVAL_SUCCESS_RATE,
 }
 """Evaluation episode-stat key (cluster.evaluate.run_episodes) -> tag of its mean."""
@@ -94,8 +127,11 @@ SCALAR_TAGS: tuple[str, ...] = (
     MAX_HEIGHT,
     MAX_DISTANCE,
     SUCCESS_RATE,
+    PROGRESS,
     EPISODES,
-    CURRICULUM_LEVEL,
+    CURRICULUM_LEVEL_MEAN,
+    CURRICULUM_LEVEL_MIN,
+    CURRICULUM_LEVEL_MAX,
     ENV_STEPS_PER_SEC,
     LEARNER_UPDATE_SEC,
     ITERATION_SEC,
@@ -110,6 +146,7 @@ EPISODE_STAT_TAGS: dict[str, str] = {
     "length": EPISODIC_LENGTH,
     "max_height": MAX_HEIGHT,
     "max_distance": MAX_DISTANCE,
+    "progress": PROGRESS,
     "success": SUCCESS_RATE,
 }
 """Episode-stat key (algos.collector) -> tag of its per-iteration mean."""

@@ -1,4 +1,4 @@
-# Thesis experiment 4.9 (seed 001): transfer from the multi-slope policy (4.8) to the multi-slope course with
+# Thesis experiment 4.9: transfer from the multi-slope policy (4.8) to the multi-slope course with
 # potholes, TRPO. The thesis "used the previously trained model as base, and only made the weights of output
 # layer as trainable" and gave the trainable part "a combined input of both the learned representation of
 # pre-trained model, and also the direct observations from the environment". Here that is:
@@ -10,8 +10,8 @@
 #   transfer.freeze_normalizer: null  (default) with a frozen trunk the source run's observation statistics
 #                                     stay fixed, so the trunk keeps computing the same features
 #
-# 1. Train the source run (configs/default.yaml is the 4.8 multi-slope experiment) under a fixed name:
-#      climb train configs/default.yaml --set logging.run_name=multi_slope_source
+# 1. Train the source run (the 4.8 multi-slope experiment) under a fixed name:
+#      climb train configs/ant_multislope_trpo.yaml --set logging.run_name=multi_slope_source
 # 2. Then this one (transfer.checkpoint takes the run folder, i.e. its newest checkpoint, or one ckpt_*.pt):
 #      climb train configs/ant_potholes_transfer.yaml
 #      climb train configs/ant_potholes_transfer.yaml --set transfer.checkpoint=runs/<run>/checkpoints/ckpt_000120.pt
@@ -60,7 +60,7 @@ logging:
 
 curriculum:
   kind: fixed
-  options: {}
+  fixed: {level: {}}
 
 transfer:
   checkpoint: runs/multi_slope_source   # step 1's run folder; its newest checkpoint is used

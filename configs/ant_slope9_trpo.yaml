@@ -1,4 +1,4 @@
-# Thesis experiment 4.6 (seed 001): the Ant on a single 9 degree slope, TRPO, reward for forward and
+# Thesis experiment 4.6: the Ant on a single 9 degree slope, TRPO, reward for forward and
 # upward velocity, episode ends at the top or when the torso touches anything. The thesis trained 10M
 # env steps (78 hours then); here 4 workers x 4 envs (5 cores busy). Measured (run slope9_s4, 2026-12-15,
 # 2-core VM, --set workers.num_workers=2): 6M steps in 45 minutes; the stochastic policy reached the end
@@ -44,4 +44,4 @@ logging:
 
 curriculum:
   kind: fixed
-  options: {slope_deg: 9.0}   # also what curriculum/level shows in TensorBoard
+  fixed: {level: {slope_deg: 9.0}}   # also what curriculum/level_mean shows in TensorBoard

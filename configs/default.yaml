@@ -1,21 +1,23 @@
 # The default climbing experiment (what `make train` / the README's `climb train configs/default.yaml` runs):
-# the Ant on the thesis' multi-slope course (seed 001, section 4.8: grooved slopes of 9, 18, 27, 36 and
-# 45 degrees with flats between), rewarded for forward AND upward velocity, trained with TRPO.
+# TRPO on one slope whose angle a `threshold` curriculum raises from 0 (flat) towards 45 degrees as the Ant
+# gets up it, rewarded for forward AND upward velocity (the thesis, sections 4.5-4.8).
 #
-# Sized for a laptop: 2 rollout workers x 4 envs (plus the learner), 2M env steps, one TRPO update per 16384
-# steps. Measured (run `default_session1`, 2026-12-14, quiet 2-core Xeon VM): 2.0M steps in 999 s (~2000 env
-# steps/s); mean episodic return rose from -37 to +29 and the mean max distance from 0.5 m to 1.8 m, with
-# episodes of ~28 steps: the Ant learns short lunges and has not reached the first slope (3 m ahead of the
-# spawn) by 2M steps (`climb eval` of that run, 5 deterministic episodes: max distance 2.39 m, best 3.52 m). The thesis trained 10M steps; scale up with e.g. --set workers.num_workers=8
-# --set train.total_steps=10000000. charts/max_distance and charts/max_height in TensorBoard show progress.
+# The course is the 8 m slope of the slope presets between two flats; every episode starts 1 m before the
+# slope (start_x), so progress is made on the slope itself. The level goes up one step when the last 40
+# episodes at the current level got, on average, 20% of the way to the end of the course.
+# Sized for a laptop: 2 rollout workers x 4 envs (plus the learner), one TRPO update per 16384 steps.
+# See README "Results" for what this budget reaches here; the full experiment is
+#   climb train configs/default.yaml --set train.total_steps=10000000
+# (about an hour per 10M steps at ~3000 env steps/s on two cores). In TensorBoard: curriculum/level_mean,
+# curriculum/success_rate/*, charts/max_distance, eval/max_level_climbed.
 name: default_climb_trpo
 
 env:
-  id: climb/AntClimb-v0
+  id: climb/AntSlope-v0
   kwargs:
-    course: multi-slope
+    course: slope-9          # 3 m flat, 8 m slope, 2 m flat; the curriculum sets the slope's angle
     reward_mode: climb
-  max_episode_steps: 5000   # thesis 4.8 (250 s of simulated time; the course is ~45 m long)
+  max_episode_steps: 1000
 
 algo:
   name: trpo
@@ -38,7 +40,7 @@ workers:
   max_restarts: 3
 
 train:
-  total_steps: 2000000
+  total_steps: 4000000
   steps_per_iteration: 16384   # one TRPO batch: 2048 steps per env
   seed: 0
   device: cpu
@@ -50,9 +52,22 @@ checkpoint:
 logging:
   logdir: runs
   video_every: 0          # e.g. 20 for an mp4 in runs/<run>/videos every 20 iterations (needs MUJOCO_GL=egl)
-  eval_every: 10          # deterministic evaluation (eval/* curves) every 10 iterations
-  eval_episodes: 5
+  eval_every: 20          # deterministic evaluation at every level (eval/* curves) every 20 iterations
+  eval_episodes: 2
 
 curriculum:
-  kind: fixed
-  options: {}             # the course comes from env.kwargs; a level would be e.g. {slope_deg: 18.0}
+  kind: threshold
+  threshold:
+    levels:
+      - {slope_deg: 0.0, start_x: 2.0}
+      - {slope_deg: 5.0, start_x: 2.0}
+      - {slope_deg: 10.0, start_x: 2.0}
+      - {slope_deg: 15.0, start_x: 2.0}
+      - {slope_deg: 20.0, start_x: 2.0}
+      - {slope_deg: 25.0, start_x: 2.0}
+      - {slope_deg: 30.0, start_x: 2.0}
+      - {slope_deg: 36.0, start_x: 2.0}
+      - {slope_deg: 45.0, start_x: 2.0}
+    statistic: progress
+    window: 40
+    promote: 0.2

@@ -1,7 +1,7 @@
 """The one small abstract base of the curriculum concept.
 
-A curriculum turns episode statistics into difficulty levels. A *level* is exactly an env
-reset-options dict (``{"slope_deg": 18.0}``, ``{"course": "multi_slope"}``): the rollout worker
+A curriculum turns episode records into difficulty levels. A *level* is exactly an env
+reset-options dict (``{"slope_deg": 18.0}``, ``{"course": "multi-slope"}``): the rollout worker
 passes it to ``env.reset(options=level)`` at the next episode start, so changing difficulty never
 rebuilds an environment process. Curricula are pure Python (no torch, no Ray) so they can be tested
 in milliseconds and checkpointed as plain containers.
@@ -13,43 +13,97 @@ The curriculum-learning idea follows Bengio et al., "Curriculum Learning" (ICML 
 from __future__ import annotations
 
 import abc
+import copy
+import numbers
+from collections.abc import Sequence
 from typing import Any
+
+__all__ = ["Curriculum", "EpisodeRecord", "check_env_index", "level_value"]
+
+#: One finished episode as the driver hands it over: a dict with at least ``env_id`` (the global env id,
+#: ``worker_index * envs_per_worker + k``), ``level`` (the reset options it ran at), ``return``,
+#: ``length``, ``success`` and, for the climb envs, ``progress`` (the furthest distance reached as a
+#: fraction of the course, in [0, 1]), ``max_height`` and ``max_distance``.
+EpisodeRecord = dict[str, Any]
+
+
+def level_value(level: dict[str, Any], key: str) -> float:
+    """The number a level is summarised by (``level[key]``, e.g. its slope), 0.0 when absent or not a
+    number."""
+    value = level.get(key, 0.0)
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    return 0.0
 
 
 class Curriculum(abc.ABC):
-    """Episode statistics in, per-env reset-options dicts out.
+    """Episode records in, one reset-options dict per env out.
 
-    The driver calls, once per iteration::
+    Built knowing the number of envs. The driver calls::
 
-        curriculum.update(episode_stats)          # list of dicts, one per finished episode
-        levels = curriculum.levels(num_envs)      # list of reset-options dicts, one per env
-        tb.scalar(tags.CURRICULUM_LEVEL, curriculum.level_value, step)
+        curriculum.all_levels()                       # before any actor starts: every level is checked
+        repeat:                                       #   against the env
+            curriculum.update(episodes, env_step)     # the episodes that finished, the run's env steps
+            levels = curriculum.levels()              # one dict per env, env_id order
+        curriculum.eval_levels()                      # the levels the deterministic evaluations run at
+        curriculum.state_dict() / load_state_dict()   # checkpoints: the round trip is exact
 
-    Subclasses implement :meth:`update`, :meth:`level_for`, :attr:`level_value`,
-    :meth:`state_dict` and :meth:`load_state_dict`; :meth:`levels` comes for free.
-    ``state_dict()`` must return only plain containers (dict, list, str, int, float, bool, None) so
-    that checkpoints load with ``torch.load(weights_only=True)``.
+    Subclasses implement :meth:`update`, :meth:`level_for`, :meth:`all_levels`, :meth:`state_dict` and
+    :meth:`load_state_dict`; :meth:`levels`, :meth:`eval_levels` (all levels), :meth:`values` and
+    :meth:`metrics` (none) come for free. ``state_dict()`` must return only plain containers (dict, list,
+    str, int, float, bool, None) so that checkpoints load with ``torch.load(weights_only=True)``, and
+    ``level_for`` must hand out a fresh copy every call.
+
+    Args:
+        num_envs: the run's total number of envs (``num_workers * envs_per_worker``).
+        value_key: the level key that :meth:`values` reads (``slope_deg``: the curves show slopes).
     """
 
-    @abc.abstractmethod
-    def update(self, episode_stats: list[dict[str, Any]]) -> None:
-        """Feed finished episodes: dicts with at least ``return``, ``length``, ``success``,
-        ``max_height``, ``max_distance`` (see algos.collector)."""
+    kind = "base"
+    #: Width of the bins that the per-level statistics (``curricula.stats``) group level values into;
+    #: 0 for curricula whose levels are a short list of exact values.
+    value_bin = 0.0
+    #: Whether the state holds something per env (then it loads only into as many envs); a kind whose
+    #: level is the same for every env can be resumed with another env count.
+    per_env_state = False
 
-    @abc.abstractmethod
-    def level_for(self, env_index: int) -> dict[str, Any]:
-        """Reset-options dict for environment ``env_index`` (0 <= env_index); a fresh dict each call."""
-
-    def levels(self, num_envs: int) -> list[dict[str, Any]]:
-        """``[level_for(i) for i in range(num_envs)]``."""
+    def __init__(self, num_envs: int, value_key: str = "slope_deg") -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs: {num_envs!r} is outside [1, inf)")
-        return [self.level_for(i) for i in range(num_envs)]
+        if not isinstance(value_key, str) or not value_key:
+            raise ValueError(f"value_key: {value_key!r} must be a non-empty string")
+        self.num_envs = num_envs
+        self.value_key = value_key
 
-    @property
     @abc.abstractmethod
-    def level_value(self) -> float:
-        """One scalar that summarises the current difficulty (logged as ``curriculum/level``)."""
+    def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:
+        """Feed the episodes that finished since the last call; ``env_step`` is the run's total so far."""
+
+    @abc.abstractmethod
+    def level_for(self, env_id: int) -> dict[str, Any]:
+        """Reset options for env ``env_id`` (0 <= env_id < num_envs); a fresh dict each call."""
+
+    @abc.abstractmethod
+    def all_levels(self) -> list[dict[str, Any]]:
+        """Every level this curriculum can hand out (for a continuous range: its corners), so that the
+        config can be checked against the env before any actor starts."""
+
+    def levels(self) -> list[dict[str, Any]]:
+        """``[level_for(i) for i in range(num_envs)]``."""
+        return [self.level_for(i) for i in range(self.num_envs)]
+
+    def eval_levels(self) -> list[dict[str, Any]]:
+        """The levels the deterministic evaluations run at (default: :meth:`all_levels`)."""
+        return self.all_levels()
+
+    def values(self) -> list[float]:
+        """The value (``value_key``) of every env's current level, env_id order."""
+        return [level_value(level, self.value_key) for level in self.levels()]
+
+    def metrics(self) -> dict[str, float]:
+        """Scalars of the kind's own state (logged under ``curriculum/``); the driver adds the level
+        mean / min / max and the per-level success itself."""
+        return {}
 
     @abc.abstractmethod
     def state_dict(self) -> dict[str, Any]:
@@ -59,9 +113,18 @@ class Curriculum(abc.ABC):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` returned."""
 
+    def _check_state(self, state: Any) -> dict[str, Any]:
+        if not isinstance(state, dict) or state.get("kind") != self.kind:
+            raise ValueError(f"state: {state!r:.80} is not a {type(self).__name__} state dict "
+                             f"(kind must be {self.kind!r})")
+        if self.per_env_state and state.get("num_envs", self.num_envs) != self.num_envs:
+            raise ValueError(f"state: saved for {state['num_envs']} envs, this curriculum has "
+                             f"{self.num_envs}")
+        return copy.deepcopy(state)
 
-def check_env_index(env_index: Any) -> int:
-    """Validate an env index for :meth:`Curriculum.level_for` (shared by implementations)."""
-    if not isinstance(env_index, int) or isinstance(env_index, bool) or env_index < 0:
-        raise ValueError(f"env_index: {env_index!r} is outside [0, inf)")
-    return env_index
+
+def check_env_index(env_id: Any, num_envs: int) -> int:
+    """Validate an env id for :meth:`Curriculum.level_for` (shared by implementations)."""
+    if not isinstance(env_id, int) or isinstance(env_id, bool) or not 0 <= env_id < num_envs:
+        raise ValueError(f"env_id: {env_id!r} is outside [0, {num_envs})")
+    return env_id

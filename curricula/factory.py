@@ -1,33 +1,50 @@
 """Curriculum kinds by name, for the config's ``curriculum`` section.
 
-``KINDS`` maps a kind to ``"module:Class"``; classes are imported lazily so that adding a scheduler
-is one line here. Each class is constructed as ``Class(options, **params)``.
+``KINDS`` maps a kind to its config dataclass (``curricula.config``) and its class; adding a scheduler
+is a module in curricula/ plus one line here (and its config field in ``cluster.sections.CurriculumConfig``).
+Each class is constructed as ``Class(config, num_envs, value_key=..., seed=...)``.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from curricula.base import Curriculum
+from curricula.config import (
+    FixedConfig,
+    LearningProgressConfig,
+    ScheduleConfig,
+    TerrainLevelsConfig,
+    ThresholdConfig,
+)
+from curricula.fixed import FixedLevel
+from curricula.learning_progress import LearningProgressCurriculum
+from curricula.schedule import ScheduleCurriculum
+from curricula.terrain_levels import TerrainLevelsCurriculum
+from curricula.threshold import ThresholdCurriculum
 
-KINDS: dict[str, str] = {
-    "fixed": "curricula.fixed:FixedLevel",
+__all__ = ["KINDS", "make_curriculum"]
+
+KINDS: dict[str, tuple[type, type[Curriculum]]] = {
+    "fixed": (FixedConfig, FixedLevel),
+    "threshold": (ThresholdConfig, ThresholdCurriculum),
+    "terrain_levels": (TerrainLevelsConfig, TerrainLevelsCurriculum),
+    "schedule": (ScheduleConfig, ScheduleCurriculum),
+    "learning_progress": (LearningProgressConfig, LearningProgressCurriculum),
 }
+"""Kind -> (config dataclass, curriculum class)."""
 
 
-def make_curriculum(kind: str, options: dict[str, Any] | None = None,
-                    params: dict[str, Any] | None = None) -> Curriculum:
-    """Build the curriculum ``kind`` with its initial level ``options`` and extra ``params``.
+def make_curriculum(kind: str, config, num_envs: int, value_key: str = "slope_deg",
+                    seed: int = 0) -> Curriculum:
+    """Build the curriculum ``kind`` from its config dataclass for ``num_envs`` envs.
+
+    ``seed`` seeds the kinds that draw levels at random (each keeps its generator in its state).
 
     Raises:
-        ValueError: unknown kind, or parameters the class rejects.
+        ValueError: unknown kind, or a config of another kind.
     """
     if kind not in KINDS:
         raise ValueError(f"kind: {kind!r} is not one of {', '.join(map(repr, sorted(KINDS)))}")
-    module_name, class_name = KINDS[kind].split(":")
-    cls = getattr(importlib.import_module(module_name), class_name)
-    try:
-        return cls(options or {}, **(params or {}))
-    except TypeError as err:
-        raise ValueError(f"params: {params!r} are not accepted by curriculum kind {kind!r}: {err}") from None
+    config_class, cls = KINDS[kind]
+    if not isinstance(config, config_class):
+        raise ValueError(f"{kind}: {config!r:.60} is not a {config_class.__name__}")
+    return cls(config, num_envs, value_key=value_key, seed=seed)

@@ -3,60 +3,41 @@
 from __future__ import annotations
 
 import copy
-import numbers
+from collections.abc import Sequence
 from typing import Any
 
-from curricula.base import Curriculum, check_env_index
+from curricula.base import Curriculum, EpisodeRecord, check_env_index
+from curricula.config import FixedConfig
 
 
 class FixedLevel(Curriculum):
-    """Always the same level, e.g. ``FixedLevel({"slope_deg": 9.0})`` for the thesis' 9 degree slope
-    (the thesis, section 4.6). ``FixedLevel({})`` leaves every env on its own defaults.
+    """Always the same level, e.g. ``{"slope_deg": 9.0}`` for the thesis' 9 degree slope (section 4.6);
+    ``{}`` leaves every env on its own course. It still counts the episodes it has seen, so that the
+    count survives a checkpoint round trip."""
 
-    Args:
-        options: the env reset-options dict handed out for every env.
-        value_key: which option :attr:`level_value` reports (0.0 when absent or not a number).
+    kind = "fixed"
 
-    It still counts the episodes it has seen so that the count survives a checkpoint round trip.
-    """
-
-    def __init__(self, options: dict[str, Any] | None = None, value_key: str = "slope_deg") -> None:
-        if options is None:
-            options = {}
-        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
-            raise ValueError(f"options: {options!r} must be a dict with string keys (env reset options)")
-        if not isinstance(value_key, str) or not value_key:
-            raise ValueError(f"value_key: {value_key!r} must be a non-empty string")
-        self._options = copy.deepcopy(options)
-        self._value_key = value_key
+    def __init__(self, config: FixedConfig, num_envs: int, value_key: str = "slope_deg",
+                 seed: int = 0) -> None:
+        super().__init__(num_envs, value_key)
+        self._level = copy.deepcopy(config.level)
         self.episodes_seen = 0
 
-    @property
-    def options(self) -> dict[str, Any]:
-        """A copy of the fixed reset-options dict."""
-        return copy.deepcopy(self._options)
+    def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:
+        self.episodes_seen += len(episodes)
 
-    def update(self, episode_stats: list[dict[str, Any]]) -> None:
-        if not isinstance(episode_stats, (list, tuple)):
-            raise ValueError(f"episode_stats: {type(episode_stats).__name__} must be a list of dicts")
-        self.episodes_seen += len(episode_stats)
+    def level_for(self, env_id: int) -> dict[str, Any]:
+        check_env_index(env_id, self.num_envs)
+        return copy.deepcopy(self._level)
 
-    def level_for(self, env_index: int) -> dict[str, Any]:
-        check_env_index(env_index)
-        return copy.deepcopy(self._options)
-
-    @property
-    def level_value(self) -> float:
-        value = self._options.get(self._value_key, 0.0)
-        if isinstance(value, numbers.Real) and not isinstance(value, bool):
-            return float(value)
-        return 0.0
+    def all_levels(self) -> list[dict[str, Any]]:
+        return [copy.deepcopy(self._level)]
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": "fixed", "options": copy.deepcopy(self._options), "episodes_seen": self.episodes_seen}
+        return {"kind": self.kind, "num_envs": self.num_envs, "level": copy.deepcopy(self._level),
+                "episodes_seen": self.episodes_seen}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if not isinstance(state, dict) or state.get("kind") != "fixed":
-            raise ValueError(f"state: {state!r} is not a FixedLevel state dict (kind must be 'fixed')")
-        self._options = copy.deepcopy(state["options"])
+        state = self._check_state(state)
+        self._level = state["level"]
         self.episodes_seen = int(state["episodes_seen"])

@@ -18,7 +18,10 @@ MAX_FUNCTION_LINES = 60
 #: Longest module without a reason stated in its docstring (a paragraph that starts with "Long file:").
 MAX_FILE_LINES = 500
 #: Functions allowed to be longer, each with its reason.
-LONG_FUNCTIONS: dict[str, str] = {}
+LONG_FUNCTIONS: dict[str, str] = {
+    "climb.geometry.upper_envelope": "pure maths: the vectorised upper envelope of the terrain boxes, one "
+                                     "NumPy pass that reads best in one piece",
+}
 
 
 def modules() -> dict[str, Path]:

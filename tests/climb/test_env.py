@@ -239,15 +239,13 @@ def test_level_change_through_reset_options():
     model_9 = u.model
     _, info = env.reset(seed=0, options={"slope_deg": 27.0})
     assert u.course.segments[1].angle_deg == 27.0
-    assert u.model is not model_9
+    assert u.model is model_9  # the same structure: the terrain moved in place (test_level_change.py)
     x_slope = u.course.segment_bounds(1)[0] + 1.0
     assert u.course.height(x_slope) == pytest.approx(math.tan(math.radians(27.0)))
     env.reset(seed=0)  # the level stays until changed
     assert u.course.segments[1].angle_deg == 27.0
-    env.reset(seed=0, options={"slope_deg": 9.0})
-    assert u.model is model_9  # cached compiled model, no recompilation
     env.reset(seed=0, options={"course": "steps-large"})
-    assert u.course.segments[1].kind == "steps"
+    assert u.course.segments[1].kind == "steps" and u.model is not model_9
     env.reset(seed=0, options={"course": "grooved-18", "slope_deg": None, "start_x": 5.0})
     assert u.course.name == "grooved-18"
     assert u.data.qpos[0] == pytest.approx(5.0 - 0.75 * math.sin(math.radians(18.0)), abs=0.11)

@@ -43,3 +43,27 @@ def make_nan_ant(blowup_step: int = 30, **kwargs) -> gymnasium.Env:
 
 if "NaNAnt-v0" not in gymnasium.registry:
     gymnasium.register(id="NaNAnt-v0", entry_point=make_nan_ant)
+
+
+class RejectLevelsLater(gymnasium.Wrapper):
+    """Accept reset options for the first ``accept_resets`` resets, then refuse every one: a level that the
+    check before the run (one fresh env) cannot catch."""
+
+    def __init__(self, env: gymnasium.Env, accept_resets: int):
+        super().__init__(env)
+        self.accept_resets = int(accept_resets)
+        self._resets = 0
+
+    def reset(self, *, seed=None, options=None):
+        self._resets += 1
+        if options and self._resets > self.accept_resets:
+            raise ValueError(f"this env refuses {sorted(options)} after {self.accept_resets} resets")
+        return self.env.reset(seed=seed)
+
+
+def make_rejecting_pendulum(accept_resets: int = 2, **kwargs) -> gymnasium.Env:
+    return RejectLevelsLater(gymnasium.make("Pendulum-v1", **kwargs), accept_resets)
+
+
+if "RejectLevelsLater-v0" not in gymnasium.registry:
+    gymnasium.register(id="RejectLevelsLater-v0", entry_point=make_rejecting_pendulum)

@@ -129,7 +129,7 @@ def test_train_with_a_missing_config(capsys, tmp_path, no_training):
         ("[1, 2]\n", [], "the top level must be a mapping"),
         ("train: {total_steps: 10\n", [], "is not valid YAML"),
         ("env: {id: Hopper-v5, kwargs: {bogus: 1}}\n", [], "env.kwargs: Hopper-v5 rejected {'bogus': 1}"),
-        ("env: {id: climb/AntSlope-v0}\n", ["curriculum.options.slop_deg=9"], "curriculum.options: climb/"),
+        ("env: {id: climb/AntSlope-v0}\n", ["curriculum.fixed.level.slop_deg=9"], "curriculum.fixed: climb/"),
     ],
 )
 def test_train_with_a_bad_config_prints_one_line(capsys, tmp_path, content, overrides, fragment, no_training):
@@ -170,6 +170,8 @@ def test_eval_errors_are_one_line(capsys, tmp_path):
     _assert_one_line_error(code, err, "foreign file")
     code, _, err = _run(["eval", str(foreign), "--episodes", "0"], capsys)
     _assert_one_line_error(code, err, "--episodes: 0 is outside")
+    code, _, err = _run(["eval", str(foreign), "--level", "slope_deg"], capsys)
+    _assert_one_line_error(code, err, "--level 'slope_deg': expected KEY=VALUE")
 
 
 def _free_port() -> int:

@@ -143,11 +143,15 @@ def test_default_config_is_the_climbing_experiment():
     assert cfg.env.kwargs.get("reward_mode") == "climb"
     assert cfg.train.steps_per_iteration % cfg.num_envs == 0
     assert cfg.steps_per_env * cfg.num_envs == cfg.train.steps_per_iteration
+    # a curriculum that starts flat and raises the slope
+    assert cfg.curriculum.kind == "threshold"
+    slopes = [level["slope_deg"] for level in cfg.curriculum.params.levels]
+    assert slopes[0] == 0.0 and slopes == sorted(slopes) and slopes[-1] >= 36.0
 
 
 def test_specific_values_of_the_shipped_configs():
     slope9 = load_config(REPO / "configs" / "ant_slope9_trpo.yaml")
-    assert slope9.env.kwargs["slope_deg"] == 9.0 and slope9.curriculum.options == {"slope_deg": 9.0}
+    assert slope9.env.kwargs["slope_deg"] == 9.0 and slope9.curriculum.params.level == {"slope_deg": 9.0}
     ddpg = load_config(REPO / "configs" / "hopper_ddpg.yaml")
     assert ddpg.env.id == "Hopper-v5" and ddpg.exploration.kind == "gaussian"
     assert ddpg.algo.config.actor_net == NetConfig((400, 300), "relu", False)
@@ -314,7 +318,14 @@ def test_parse_override_keeps_strings_and_numbers_apart():
         ({"logging": {"eval_episodes": 0}}, "logging.eval_episodes: 0 is outside [1, 10000]"),
         ({"train": {"learner_threads": 0}}, "train.learner_threads: 0 is outside [1, 256]"),
         ({"curriculum": {"kind": "linear"}}, "curriculum.kind: 'linear' is not one of 'fixed'"),
-        ({"curriculum": {"options": "steep"}}, "curriculum.options: 'steep' is not a mapping"),
+        ({"curriculum": {"fixed": {"level": "steep"}}}, "curriculum.fixed.level: 'steep' is not a mapping"),
+        ({"curriculum": {"options": {}}}, "curriculum.options: this key is now curriculum.fixed.level"),
+        ({"curriculum": {"kind": "threshold", "threshold": {"window": 0}}},
+         "curriculum.threshold.window: 0 is outside [1, inf)"),
+        ({"curriculum": {"threshold": {"levels": []}}},
+         "curriculum.threshold.levels: () must be a non-empty"),
+        ({"curriculum": {"threshold": {"promote": 1.5}}},
+         "curriculum.threshold.promote: 1.5 is outside [0, 1]"),
     ],
 )
 def test_bad_config_raises_config_error_naming_the_field(raw, message):
@@ -383,15 +394,16 @@ def test_make_env_rejects_unknown_ids_and_kwargs():
 
 
 def test_check_env_catches_bad_env_kwargs_and_bad_levels_before_any_actor():
-    base = {"env": {"id": "climb/AntSlope-v0", "kwargs": {"slope_deg": 9.0}}, "curriculum": {"options": {}}}
+    base = {"env": {"id": "climb/AntSlope-v0", "kwargs": {"slope_deg": 9.0}}, "curriculum": {"kind": "fixed"}}
     check_env(config_from_dict(base))  # builds, resets, closes: no error
-    check_env(config_from_dict(base, ["curriculum.options.slope_deg=18"]))
+    check_env(config_from_dict(base, ["curriculum.fixed.level.slope_deg=18"]))
     cases = [
         (["env.kwargs.slop_deg=9"], "env.kwargs: climb/AntSlope-v0 rejected"),
         (["env.id=climb/AntSlop-v0"], "env.id: 'climb/AntSlop-v0' is not a registered Gymnasium id"),
-        (["curriculum.options.slop_deg=18"], "curriculum.options: climb/AntSlope-v0 rejected the level"),
-        (["curriculum.options.slope_deg=95"], "slope_deg: 95 is outside (-90, 90)"),
-        (["curriculum.params.rate=2"], "curriculum: params"),
+        (["curriculum.fixed.level.slop_deg=18"], "curriculum.fixed: climb/AntSlope-v0 rejected the level"),
+        (["curriculum.fixed.level.slope_deg=95"], "slope_deg: 95 is outside (-90, 90)"),
+        (["curriculum.kind=threshold", "curriculum.threshold.levels=[{slope_deg: 9}, {slope_deg: 95}]"],
+         "curriculum.threshold: climb/AntSlope-v0 rejected the level {'slope_deg': 95}"),
     ]
     for overrides, message in cases:
         with pytest.raises(ConfigError) as err:

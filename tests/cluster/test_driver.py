@@ -80,7 +80,7 @@ DDPG_HOPPER = {
 
 
 #: Hopper's info has no climbing metrics (max height / distance come from the climb envs only).
-HOPPER_TAGS = [t for t in tags.SCALAR_TAGS if t not in (tags.MAX_HEIGHT, tags.MAX_DISTANCE)]
+HOPPER_TAGS = [t for t in tags.SCALAR_TAGS if t not in (tags.MAX_HEIGHT, tags.MAX_DISTANCE, tags.PROGRESS)]
 
 
 def cli_train(cfg_path: Path, logdir: Path, run_name: str, *extra: str) -> int:
@@ -186,13 +186,13 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
         "train": {"total_steps": 320, "steps_per_iteration": 160},
         "checkpoint": {"every": 0},
         "logging": {"video_every": 2, "video_steps": 8, "eval_every": 1, "eval_episodes": 2},
-        "curriculum": {"kind": "fixed", "options": {"slope_deg": 12.0}},
+        "curriculum": {"kind": "fixed", "fixed": {"level": {"slope_deg": 12.0}}},
     }
     cfg = write_config(tmp_path, "climb", data)
     assert cli_train(cfg, tmp_path / "runs", "climb") == 0
     run_dir = tmp_path / "runs" / "climb"
     scalars = event_scalars(run_dir)
-    assert scalars[tags.CURRICULUM_LEVEL][-1][1] == 12.0
+    assert scalars[tags.CURRICULUM_LEVEL_MEAN][-1][1] == 12.0
     for tag in tags.SCALAR_TAGS:
         assert tag in scalars, f"missing TensorBoard tag {tag}"
     # eval_every: 1 -> deterministic evaluation curves at both iterations
@@ -213,8 +213,11 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
         assert np.isfinite(result[key]), key
     assert result["episodes"] == 2 and result["course"] == "slope-18"
     frames = _read_mp4(video)
-    assert frames.shape[0] == result["per_episode"][0]["length"]  # the first episode is the video
+    assert frames.shape[0] == sum(e["length"] for e in result["per_episode"])  # both episodes, in turn
     assert frames.shape[-1] == 3 and frames.std() > 1.0  # not a blank image
+    short = evaluate(run_dir, episodes=2, video=tmp_path / "short.mp4", video_frames=10,
+                     level={"slope_deg": 27.0})
+    assert _read_mp4(tmp_path / "short.mp4").shape[0] == 10 and short["level"] == {"slope_deg": 27.0}
     with pytest.raises(ValueError, match="course"):
         evaluate(run_dir, episodes=1, course="no-such-course")
 

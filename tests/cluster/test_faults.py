@@ -236,3 +236,34 @@ def test_ctrl_c_on_climb_train_checkpoints_and_exits_cleanly(ray_session, tmp_pa
     cfg = config_from_dict(data, [f"train.total_steps={state['counters']['total_steps'] + 256}"])
     res = train(cfg, run_dir, resume=run_dir, progress=False)
     assert res["total_steps"] == state["counters"]["total_steps"] + 256
+
+
+@pytest.mark.slow
+def test_a_level_the_env_refuses_during_training_is_one_line_a_checkpoint_and_exit_2(ray_session, tmp_path,
+                                                                                      capsys):
+    """The check before the run passes (a fresh env accepts the level); the workers' envs refuse it from
+    their third reset on: the run stops with the level and the env named, after writing a checkpoint."""
+    from cluster.cli import main
+
+    data = {
+        "name": "rejects",
+        "env": {"id": "tests.cluster.fault_envs:RejectLevelsLater-v0", "kwargs": {"accept_resets": 2},
+                "max_episode_steps": 10},
+        "algo": {"name": "trpo", "policy_net": {"hidden_sizes": [8]}, "value_net": {"hidden_sizes": [8]},
+                 "value_epochs": 1},
+        "workers": {"num_workers": 2, "envs_per_worker": 1, "cpus_per_worker": 0.5},
+        "train": {"total_steps": 4000, "steps_per_iteration": 40},
+        "curriculum": {"kind": "fixed", "fixed": {"level": {"x_init": 0.5}}},
+        "checkpoint": {"every": 0},
+    }
+    cfg_path = tmp_path / "cfg.yaml"
+    cfg_path.write_text(yaml.safe_dump(data))
+    code = main(["train", str(cfg_path), "--logdir", str(tmp_path / "runs"), "--set", "logging.run_name=rej",
+                 "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("climb: error: curriculum: tests.cluster.fault_envs:RejectLevelsLater-v0 "
+                             "rejected the level {'x_init': 0.5} of env ")
+    assert "after 2 resets" in err[0]
+    state = load_checkpoint(tmp_path / "runs" / "rej")  # written before the run stopped
+    assert 0 < state["counters"]["total_steps"] < 4000

@@ -17,7 +17,8 @@ from cluster import registry, tags  # noqa: E402
 from cluster.backend import InlineBackend  # noqa: E402
 from cluster.config import config_from_dict  # noqa: E402
 from cluster.loops import AsyncLoop, SyncLoop, mean_metrics  # noqa: E402
-from cluster.run import Run, prepare  # noqa: E402
+from cluster.run import Run  # noqa: E402
+from cluster.setup import prepare  # noqa: E402
 from cluster.tb import read_scalars  # noqa: E402
 
 SMALL = {"hidden_sizes": [16]}

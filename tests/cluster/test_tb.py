@@ -50,7 +50,7 @@ def test_scalars_metrics_episodes_and_config_land_in_event_files(tmp_path):
             tb.episodes(EPISODES, step)
             tb.scalars({tags.ENV_STEPS_PER_SEC: step / 10, tags.WORKERS_ALIVE: 2}, step)
             tb.metrics({"kl": 0.005, "value_loss": 1.5}, step)
-        tb.scalar(tags.CURRICULUM_LEVEL, float("nan"), 3000)  # skipped, not written as NaN
+        tb.scalar(tags.CURRICULUM_LEVEL_MEAN, float("nan"), 3000)  # skipped, not written as NaN
     assert list(tmp_path.glob("events.out.tfevents.*"))
     scalars = read_scalars(tmp_path)
     assert scalars[tags.EPISODIC_RETURN] == [(1000, 20.0), (2000, 20.0)]
@@ -58,7 +58,7 @@ def test_scalars_metrics_episodes_and_config_land_in_event_files(tmp_path):
     assert scalars[tags.WORKERS_ALIVE] == [(1000, 2.0), (2000, 2.0)]
     assert [s for s, _ in scalars["losses/kl"]] == [1000, 2000]
     assert scalars["losses/value_loss"][0][1] == pytest.approx(1.5)
-    assert tags.CURRICULUM_LEVEL not in scalars
+    assert tags.CURRICULUM_LEVEL_MEAN not in scalars
     text = read_text(tmp_path)
     assert len(text) == 1 and "max_kl: 0.01" in text[0] and text[0].startswith("    name: t")
 

@@ -4,73 +4,80 @@ import copy
 
 import pytest
 
-from curricula.base import Curriculum
+from curricula.base import Curriculum, level_value
+from curricula.config import (
+    FixedConfig,
+    LearningProgressConfig,
+    ScheduleConfig,
+    TerrainLevelsConfig,
+    ThresholdConfig,
+)
 from curricula.factory import KINDS, make_curriculum
 from curricula.fixed import FixedLevel
+from tests.curricula.records import episode, is_plain
 
-EPISODES = [
-    {"return": 10.0, "length": 100, "success": False, "max_height": 0.4, "max_distance": 2.0},
-    {"return": 30.0, "length": 400, "success": True, "max_height": 1.4, "max_distance": 9.0},
-]
+EPISODES = [episode(0, {"slope_deg": 18.0}, progress=0.2, max_height=0.4, max_distance=2.0),
+            episode(2, {"slope_deg": 18.0}, success=True, progress=1.0, max_height=1.4, max_distance=9.0)]
+
+
+def fixed(level, num_envs=3, **kwargs):
+    return FixedLevel(FixedConfig(level=level), num_envs, **kwargs)
 
 
 def test_fixed_level_hands_out_copies_of_the_same_options():
-    cur = FixedLevel({"slope_deg": 18.0, "course": "grooved-18"})
-    levels = cur.levels(3)
+    cur = fixed({"slope_deg": 18.0, "course": "grooved-18"})
+    levels = cur.levels()
     assert levels == [{"slope_deg": 18.0, "course": "grooved-18"}] * 3
     levels[0]["slope_deg"] = 45.0  # a worker mutating its level must not change the curriculum
     assert cur.level_for(0) == {"slope_deg": 18.0, "course": "grooved-18"}
     assert cur.level_for(0) is not cur.level_for(0)
+    assert cur.all_levels() == cur.eval_levels() == [{"slope_deg": 18.0, "course": "grooved-18"}]
 
 
-def test_fixed_level_does_not_alias_the_constructor_argument():
+def test_fixed_level_does_not_alias_the_config():
     options = {"slope_deg": 9.0}
-    cur = FixedLevel(options)
+    cur = fixed(options)
     options["slope_deg"] = 27.0
-    assert cur.level_for(5) == {"slope_deg": 9.0}
+    assert cur.level_for(2) == {"slope_deg": 9.0}
 
 
 def test_update_counts_episodes_and_leaves_the_level():
-    cur = FixedLevel({"slope_deg": 9.0})
-    cur.update(EPISODES)
-    cur.update([])
+    cur = fixed({"slope_deg": 9.0})
+    cur.update(EPISODES, env_step=400)
+    cur.update([], env_step=800)
     assert cur.episodes_seen == 2
     assert cur.level_for(1) == {"slope_deg": 9.0}
-    assert cur.level_value == 9.0
+    assert cur.values() == [9.0, 9.0, 9.0] and cur.metrics() == {}
 
 
 def test_level_value_reads_the_value_key_or_zero():
-    assert FixedLevel({}).level_value == 0.0
-    assert FixedLevel({"course": "flat"}).level_value == 0.0
-    assert FixedLevel({"difficulty": 3}, value_key="difficulty").level_value == 3.0
-    assert FixedLevel({"slope_deg": True}).level_value == 0.0  # a bool is not a level number
+    assert level_value({}, "slope_deg") == 0.0
+    assert level_value({"course": "flat"}, "slope_deg") == 0.0
+    assert level_value({"slope_deg": True}, "slope_deg") == 0.0  # a bool is not a level number
+    assert fixed({"difficulty": 3}, value_key="difficulty").values() == [3.0] * 3
 
 
 def test_state_dict_round_trip_restores_options_and_count():
-    a = FixedLevel({"slope_deg": 27.0})
-    a.update(EPISODES)
+    a = fixed({"slope_deg": 27.0})
+    a.update(EPISODES, env_step=0)
     state = a.state_dict()
-    assert state == copy.deepcopy(state)  # plain containers only
-    b = FixedLevel({})
+    assert is_plain(state) and state == copy.deepcopy(state)
+    b = fixed({})
     b.load_state_dict(state)
     assert b.level_for(0) == {"slope_deg": 27.0}
-    assert b.episodes_seen == 2
-    assert b.level_value == 27.0
+    assert b.episodes_seen == 2 and b.state_dict() == state
 
 
-@pytest.mark.parametrize(
-    "call, match",
-    [
-        (lambda: FixedLevel(["slope_deg"]), "options"),
-        (lambda: FixedLevel({1: 2.0}), "options"),
-        (lambda: FixedLevel({}, value_key=""), "value_key"),
-        (lambda: FixedLevel({}).level_for(-1), r"env_index: -1 is outside \[0, inf\)"),
-        (lambda: FixedLevel({}).level_for(1.0), "env_index"),
-        (lambda: FixedLevel({}).levels(0), r"num_envs: 0 is outside \[1, inf\)"),
-        (lambda: FixedLevel({}).update({"return": 1.0}), "episode_stats"),
-        (lambda: FixedLevel({}).load_state_dict({"kind": "linear"}), "kind must be 'fixed'"),
-    ],
-)
+@pytest.mark.parametrize("call, match", [
+    (lambda: FixedConfig(level=["slope_deg"]), "level"),
+    (lambda: FixedConfig(level={1: 2.0}), "level"),
+    (lambda: fixed({}, value_key=""), "value_key"),
+    (lambda: fixed({}, num_envs=0), r"num_envs: 0 is outside \[1, inf\)"),
+    (lambda: fixed({}).level_for(-1), r"env_id: -1 is outside \[0, 3\)"),
+    (lambda: fixed({}).level_for(3), r"env_id: 3 is outside \[0, 3\)"),
+    (lambda: fixed({}).level_for(1.0), "env_id"),
+    (lambda: fixed({}).load_state_dict({"kind": "linear"}), "kind must be 'fixed'"),
+])
 def test_bad_input_raises_value_error_naming_the_field(call, match):
     with pytest.raises(ValueError, match=match):
         call()
@@ -78,20 +85,19 @@ def test_bad_input_raises_value_error_naming_the_field(call, match):
 
 def test_base_class_is_abstract_and_levels_come_for_free():
     with pytest.raises(TypeError):
-        Curriculum()
+        Curriculum(2)
 
     class Alternating(Curriculum):
         """A two-level test curriculum: even envs flat, odd envs sloped."""
 
-        def update(self, episode_stats):
+        def update(self, episodes, env_step):
             pass
 
-        def level_for(self, env_index):
-            return {"slope_deg": 0.0 if env_index % 2 == 0 else 18.0}
+        def level_for(self, env_id):
+            return {"slope_deg": 0.0 if env_id % 2 == 0 else 18.0}
 
-        @property
-        def level_value(self):
-            return 9.0
+        def all_levels(self):
+            return [{"slope_deg": 0.0}, {"slope_deg": 18.0}]
 
         def state_dict(self):
             return {}
@@ -99,15 +105,38 @@ def test_base_class_is_abstract_and_levels_come_for_free():
         def load_state_dict(self, state):
             pass
 
-    assert Alternating().levels(3) == [{"slope_deg": 0.0}, {"slope_deg": 18.0}, {"slope_deg": 0.0}]
+    cur = Alternating(3)
+    assert cur.levels() == [{"slope_deg": 0.0}, {"slope_deg": 18.0}, {"slope_deg": 0.0}]
+    assert cur.values() == [0.0, 18.0, 0.0] and cur.eval_levels() == cur.all_levels()
+    assert cur.metrics() == {}
 
 
-def test_factory_builds_every_kind_and_rejects_unknown_ones():
-    assert "fixed" in KINDS
-    cur = make_curriculum("fixed", {"slope_deg": 9.0})
-    assert isinstance(cur, FixedLevel) and cur.level_for(0) == {"slope_deg": 9.0}
-    assert make_curriculum("fixed").level_for(0) == {}
+CONFIGS = {"fixed": FixedConfig(level={"slope_deg": 9.0}), "threshold": ThresholdConfig(),
+           "terrain_levels": TerrainLevelsConfig(), "schedule": ScheduleConfig(),
+           "learning_progress": LearningProgressConfig()}
+
+
+@pytest.mark.parametrize("kind", sorted(CONFIGS))
+def test_factory_builds_every_kind(kind):
+    cur = make_curriculum(kind, CONFIGS[kind], 4, value_key="slope_deg", seed=1)
+    assert isinstance(cur, KINDS[kind][1]) and cur.kind == kind
+    assert len(cur.levels()) == 4 and all(isinstance(level, dict) for level in cur.all_levels())
+    assert is_plain(cur.state_dict()) and all(isinstance(v, float) for v in cur.metrics().values())
+
+
+def test_factory_rejects_unknown_kinds_and_configs_of_another_kind():
+    assert sorted(KINDS) == sorted(CONFIGS)
     with pytest.raises(ValueError, match="kind: 'nope' is not one of"):
-        make_curriculum("nope")
-    with pytest.raises(ValueError, match="params"):
-        make_curriculum("fixed", {}, {"rate": 2})
+        make_curriculum("nope", FixedConfig(), 1)
+    with pytest.raises(ValueError, match="threshold: .* is not a ThresholdConfig"):
+        make_curriculum("threshold", FixedConfig(), 1)
+
+
+def test_a_level_for_every_env_resumes_with_another_env_count():
+    """Kinds whose level is the same for every env keep no per-env state; terrain_levels does."""
+    small = fixed({"slope_deg": 9.0}, num_envs=2)
+    small.update([], 0)
+    big = fixed({}, num_envs=8)
+    big.load_state_dict(small.state_dict())
+    assert big.levels() == [{"slope_deg": 9.0}] * 8
+    assert not FixedLevel.per_env_state

@@ -1,0 +1,139 @@
+"""A run's setup: everything decided before any actor starts, in one frozen :class:`RunSetup`.
+
+:func:`prepare` reads what a run needs and checks it, with no actor started: the resumed checkpoint
+(if any) and its counters, the env's spaces (and whether the exploration suits them), the transfer
+source, the actor specs. ``cluster.run.Run`` then starts the actors from it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from algos.transfer import is_residual_state
+from cluster import registry
+from cluster.build import LearnerSpec, WorkerSpec, check_spaces, env_spaces, learner_spec, worker_spec
+from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, set_aside_newer
+from cluster.sections import ExperimentConfig
+from cluster.transfer import TransferSource, prepare_transfer
+
+__all__ = ["Counters", "RunSetup", "check_resumable", "prepare"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Counters:
+    """Everything the driver counts; checkpointed and continued on resume."""
+
+    iteration: int = 0
+    total_steps: int = 0
+    episodes: int = 0
+    updates: int = 0
+    worker_restarts: int = 0
+    unstable_resets: int = 0
+    resumes: int = 0
+    wall_time: float = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Counters:
+        known = {k: d[k] for k in asdict(cls()) if k in d}
+        c = cls(**known)
+        c.wall_time = float(c.wall_time)
+        for k in asdict(c):
+            if k != "wall_time":
+                setattr(c, k, int(getattr(c, k)))
+        return c
+
+
+# -- setup -------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """What a run is, decided before any actor starts (see :func:`prepare`).
+
+    Attributes:
+        cfg, run_dir: the validated config and the run folder.
+        resume_state: the checkpoint a resumed run continues from (None: a fresh run).
+        counters: the counters the run starts from (a resume's, with ``resumes`` counted up).
+        last_checkpoint: the newest checkpoint of the run so far (named when the learner dies).
+        spaces: ``(obs_dim, act_dim, action_low, action_high)`` of the env.
+        transfer: the validated transfer source of a fresh run with ``transfer.checkpoint`` (else None).
+        worker_spec, learner_spec: what the actors are built from.
+    """
+
+    cfg: ExperimentConfig
+    run_dir: Path
+    resume_state: dict | None
+    counters: dict[str, float]
+    last_checkpoint: Path | None
+    spaces: tuple[int, int, np.ndarray, np.ndarray]
+    transfer: TransferSource | None
+    worker_spec: WorkerSpec
+    learner_spec: LearnerSpec
+
+
+def check_resumable(cfg: ExperimentConfig, state: dict, path: Path) -> None:
+    """A checkpoint of this driver, of the same algorithm as ``cfg``."""
+    for key in ("counters", "learner", "curriculum", "config"):
+        if key not in state:
+            raise CheckpointError(f"{path}: not a training checkpoint of this driver (no {key!r} entry)")
+    saved_algo = state["config"].get("algo", {}).get("name")
+    if saved_algo != cfg.algo.name:
+        raise ValueError(
+            f"algo.name: {cfg.algo.name!r} does not match the checkpoint's {saved_algo!r} ({path}); "
+            "resume with the config the run was started with"
+        )
+
+
+def _load_resume(cfg: ExperimentConfig, run_dir: Path, resume: Path) -> tuple[dict, Path | None]:
+    """The resumed checkpoint's state and path; the run's newer checkpoints are set aside."""
+    state = load_checkpoint(resume)
+    check_resumable(cfg, state, resume)
+    # resuming an older checkpoint of this run: its newer ones belong to the abandoned branch
+    moved = set_aside_newer(run_dir, int(state["counters"].get("iteration", 0)))
+    if moved is not None:
+        log.warning("resuming iteration %d: the run's newer checkpoints were moved to %s",
+                    state["counters"].get("iteration", 0), moved)
+    return state, latest_checkpoint(resume) if resume.is_dir() else resume
+
+
+def _actor_is_residual(algo: str, algo_state: dict) -> bool:
+    """Whether a checkpointed algorithm's policy carries the transfer's residual head."""
+    actor = algo_state.get(registry.entry(algo).algorithm_class.policy_root)
+    return isinstance(actor, dict) and is_residual_state(actor)
+
+
+def prepare(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None) -> RunSetup:
+    """Read and check everything a run needs before any actor starts.
+
+    Raises:
+        CheckpointError: ``resume`` is missing, truncated or foreign.
+        ConfigError: the exploration does not fit the env's action space, or the transfer source is unusable.
+    """
+    resume_state, last = None, latest_checkpoint(run_dir) if run_dir.is_dir() else None
+    counters = Counters()
+    if resume is not None:
+        resume_state, last = _load_resume(cfg, run_dir, resume)
+        counters = Counters.from_dict(resume_state["counters"])
+        counters.resumes += 1
+    spaces = env_spaces(cfg.env.id, dict(cfg.env.kwargs))
+    check_spaces(cfg, spaces)
+    # Transfer (thesis 4.9) only for a fresh run: a resumed one restores the transferred structure
+    # (residual head, frozen names) from its own checkpoint.
+    transfer = prepare_transfer(cfg, spaces=spaces) if resume_state is None else None
+    if resume_state is None:
+        residual = transfer is not None and transfer.residual
+    else:
+        residual = _actor_is_residual(cfg.algo.name, resume_state["learner"].get("algo", {}))
+    return RunSetup(cfg=cfg, run_dir=run_dir, resume_state=resume_state, counters=counters.to_dict(),
+                    last_checkpoint=last, spaces=spaces, transfer=transfer,
+                    worker_spec=worker_spec(cfg, counters.resumes, residual),
+                    learner_spec=learner_spec(cfg, spaces))

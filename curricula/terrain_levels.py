@@ -1,0 +1,99 @@
+"""The terrain-levels curriculum: every env climbs its own ladder of levels.
+
+After legged_gym's terrain curriculum (Rudin et al., "Learning to Walk in Minutes Using Massively
+Parallel Deep Reinforcement Learning", CoRL 2021, arXiv:2109.11978, section 3.2) and Isaac Lab's
+``terrain_levels``: each env keeps a level index, moved by its own episodes only.
+
+1. Envs start spread evenly over the lowest ``initial_levels`` levels (env i at level
+   ``i % initial_levels``: the envs of one worker are consecutive ids, so each worker gets a mix).
+2. An episode counts only if its ``level`` record equals the env's current level: episodes that were
+   already running when the env moved (stale ones) must not move it a second time.
+3. Progress >= ``promote_progress`` (or a success) promotes the env by one, progress <
+   ``demote_progress`` demotes it by one, never below the first level; in between it stays.
+4. Promoted past the top, an env goes to a level drawn uniformly from all of them (the kind's own
+   generator), so that a trained policy keeps seeing the easier ones and does not forget them.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from typing import Any
+
+from curricula.base import Curriculum, EpisodeRecord, check_env_index
+from curricula.config import TerrainLevelsConfig
+from curricula.episodes import check_update, generator_from_state, new_generator, progress_of
+
+
+class TerrainLevelsCurriculum(Curriculum):
+    """A level index per env; see the module docstring for the rules.
+
+    Args:
+        config: the levels and the promotion / demotion progress.
+        num_envs: the run's number of envs.
+        value_key: the level option :meth:`values` reads.
+        seed: seeds the generator of the wrap-around (rule 4); its state is in :meth:`state_dict`.
+    """
+
+    kind = "terrain_levels"
+    per_env_state = True
+
+    def __init__(self, config: TerrainLevelsConfig, num_envs: int, value_key: str = "slope_deg",
+                 seed: int = 0) -> None:
+        super().__init__(num_envs, value_key)
+        self.config = config
+        self._levels = copy.deepcopy(list(config.levels))
+        self.indices = [i % config.initial_levels for i in range(num_envs)]  # rule 1
+        self._rng = new_generator(seed)
+        self.promotions = 0
+        self.demotions = 0
+        self.wraps = 0
+
+    def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:
+        cfg = self.config
+        top = len(self._levels) - 1
+        for episode in check_update(episodes, env_step, self.num_envs):
+            env_id = episode["env_id"]
+            index = self.indices[env_id]
+            if episode["level"] != self._levels[index]:
+                continue  # rule 2
+            progress = progress_of(episode)
+            if episode.get("success") or progress >= cfg.promote_progress:
+                self.promotions += 1
+                if index < top:
+                    self.indices[env_id] = index + 1
+                else:  # rule 4
+                    self.wraps += 1
+                    self.indices[env_id] = int(self._rng.integers(len(self._levels)))
+            elif progress < cfg.demote_progress and index > 0:
+                self.demotions += 1
+                self.indices[env_id] = index - 1
+
+    def level_for(self, env_id: int) -> dict[str, Any]:
+        check_env_index(env_id, self.num_envs)
+        return copy.deepcopy(self._levels[self.indices[env_id]])
+
+    def all_levels(self) -> list[dict[str, Any]]:
+        return copy.deepcopy(self._levels)
+
+    def metrics(self) -> dict[str, float]:
+        top = len(self._levels) - 1
+        return {"mean_level_index": sum(self.indices) / self.num_envs,
+                "top_fraction": sum(i == top for i in self.indices) / self.num_envs,
+                "wraps": float(self.wraps)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "num_envs": self.num_envs, "levels": copy.deepcopy(self._levels),
+                "indices": list(self.indices), "rng": copy.deepcopy(self._rng.bit_generator.state),
+                "promotions": self.promotions, "demotions": self.demotions, "wraps": self.wraps}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        state = self._check_state(state)
+        if state["levels"] != self._levels:
+            raise ValueError(f"state: saved with levels {state['levels']!r:.80}, the config has "
+                             f"{self._levels!r:.80}")
+        self.indices = [int(i) for i in state["indices"]]
+        self._rng = generator_from_state(state["rng"])
+        self.promotions = int(state["promotions"])
+        self.demotions = int(state["demotions"])
+        self.wraps = int(state["wraps"])

@@ -1,0 +1,144 @@
+"""TerrainLevelsCurriculum: a level per env, moved by that env's own episodes (legged_gym style)."""
+
+import copy
+
+import pytest
+
+from curricula.config import TerrainLevelsConfig
+from curricula.terrain_levels import TerrainLevelsCurriculum
+from tests.curricula.records import episode, is_plain
+
+LEVELS = [{"slope_deg": float(d)} for d in (0, 9, 18, 27)]
+
+
+def make(num_envs=4, seed=0, **kwargs):
+    kwargs.setdefault("levels", LEVELS)
+    return TerrainLevelsCurriculum(TerrainLevelsConfig(**kwargs), num_envs, seed=seed)
+
+
+def run(cur, env_id, progress=None, success=False):
+    """One episode of ``env_id`` at its current level."""
+    cur.update([episode(env_id, cur.level_for(env_id), success=success, progress=progress)], env_step=0)
+
+
+def test_promotes_demotes_and_holds_by_progress():
+    cur = make(promote_progress=0.8, demote_progress=0.2)
+    run(cur, 0, progress=0.8)  # >= promote_progress
+    assert cur.indices == [1, 0, 0, 0]
+    run(cur, 0, progress=0.5)  # in between
+    assert cur.indices == [1, 0, 0, 0]
+    run(cur, 0, progress=0.19)
+    assert cur.indices == [0, 0, 0, 0]
+    run(cur, 0, progress=0.0)  # not below the first level
+    assert cur.indices == [0, 0, 0, 0]
+    run(cur, 2, progress=0.3, success=True)  # a success promotes whatever the progress
+    assert cur.indices == [0, 0, 1, 0]
+    assert cur.level_for(2) == {"slope_deg": 9.0} and cur.values() == [0.0, 0.0, 9.0, 0.0]
+
+
+def test_missing_progress_reads_success_as_one_and_failure_as_zero():
+    cur = make()
+    run(cur, 1, success=True)
+    run(cur, 1, success=True)
+    run(cur, 1, success=False)
+    assert cur.indices[1] == 1
+
+
+def test_each_env_moves_by_its_own_episodes_only():
+    cur = make()
+    cur.update([episode(3, LEVELS[0], progress=1.0), episode(1, LEVELS[0], progress=0.5)], env_step=0)
+    assert cur.indices == [0, 0, 0, 1]
+
+
+def test_a_stale_episode_from_before_a_change_does_not_move_the_env_again():
+    cur = make()
+    batch = [episode(0, LEVELS[0], progress=1.0) for _ in range(3)]  # all three started at level 0
+    cur.update(batch, env_step=0)
+    assert cur.indices[0] == 1
+    cur.update([episode(0, LEVELS[0], progress=0.0)], env_step=0)  # a stale failure does not demote
+    assert cur.indices[0] == 1
+
+
+def test_promoted_past_the_top_an_env_goes_to_a_random_level():
+    cur = make(num_envs=64, initial_levels=4, seed=3)
+    tops = [i for i in range(64) if cur.indices[i] == 3]
+    cur.update([episode(i, LEVELS[3], progress=1.0) for i in tops], env_step=0)
+    after = [cur.indices[i] for i in tops]
+    assert set(after) <= {0, 1, 2, 3} and len(set(after)) >= 3  # spread over the levels
+    assert cur.wraps == len(tops)
+    again = make(num_envs=64, initial_levels=4, seed=3)
+    again.update([episode(i, LEVELS[3], progress=1.0) for i in tops], env_step=0)
+    assert again.indices == cur.indices  # the kind's own seeded generator
+    other = make(num_envs=64, initial_levels=4, seed=4)
+    other.update([episode(i, LEVELS[3], progress=1.0) for i in tops], env_step=0)
+    assert other.indices != cur.indices
+
+
+def test_initial_levels_are_spread_evenly_over_the_lowest_ones():
+    assert make(num_envs=5).indices == [0] * 5
+    cur = make(num_envs=7, initial_levels=3)
+    assert cur.indices == [0, 1, 2, 0, 1, 2, 0]
+    assert cur.levels()[:3] == LEVELS[:3]
+
+
+def test_metrics_report_the_fraction_at_the_top():
+    cur = make(num_envs=4, initial_levels=4)
+    metrics = cur.metrics()
+    assert metrics["top_fraction"] == 0.25 and metrics["mean_level_index"] == 1.5
+
+
+def test_level_for_hands_out_copies():
+    cur = make()
+    level = cur.level_for(0)
+    level["slope_deg"] = 45.0
+    assert cur.level_for(0) == {"slope_deg": 0.0}
+    cur.all_levels()[0]["slope_deg"] = 45.0
+    assert cur.eval_levels() == LEVELS
+
+
+def test_state_round_trip_is_exact_generator_included():
+    a = make(num_envs=8, initial_levels=4, seed=7)
+    for i in range(8):
+        run(a, i, progress=1.0)
+    state = a.state_dict()
+    assert is_plain(state)
+    b = make(num_envs=8, initial_levels=4, seed=99)  # another seed: the state's generator wins
+    b.load_state_dict(copy.deepcopy(state))
+    assert b.state_dict() == state
+    for step in range(40):
+        env_id, progress = step % 8, (1.0, 1.0, 0.0, 0.5)[step % 4]
+        run(a, env_id, progress=progress)
+        run(b, env_id, progress=progress)
+        assert b.indices == a.indices
+    assert a.wraps > 0 and b.state_dict() == a.state_dict()
+
+
+def test_a_state_of_other_levels_is_refused():
+    with pytest.raises(ValueError, match="levels"):
+        make(levels=LEVELS[:3]).load_state_dict(make().state_dict())
+    with pytest.raises(ValueError, match="kind must be 'terrain_levels'"):
+        make().load_state_dict({"kind": "threshold", "num_envs": 4})
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"levels": []}, "levels: "),
+    ({"levels": [{1: 0.0}]}, r"levels\[0\]"),
+    ({"promote_progress": 1.2}, r"promote_progress: 1.2 is outside \[0, 1\]"),
+    ({"demote_progress": -0.5}, r"demote_progress: -0.5 is outside \[0, 1\]"),
+    ({"promote_progress": 0.3, "demote_progress": 0.3}, "demote_progress: 0.3 must be below"),
+    ({"initial_levels": 0}, r"initial_levels: 0 is outside \[1, inf\)"),
+    ({"initial_levels": 5}, r"initial_levels: 5 is outside \[1, 4\]"),
+])
+def test_bad_config_is_refused_naming_the_field(kwargs, match):
+    kwargs.setdefault("levels", LEVELS)
+    with pytest.raises(ValueError, match=match):
+        TerrainLevelsConfig(**kwargs)
+
+
+def test_bad_update_is_refused_naming_the_field():
+    with pytest.raises(ValueError, match=r"episodes\[1\].env_id"):
+        make().update([episode(0, LEVELS[0]), episode(-1, LEVELS[0])], env_step=0)
+    cur = make()
+    with pytest.raises(ValueError, match=r"episodes\[1\].progress: 'far'"):
+        cur.update([episode(0, LEVELS[0], progress=1.0), episode(1, LEVELS[0], progress="far")], 0)
+    assert cur.indices == [0, 0, 0, 0]  # a bad batch changes nothing
