@@ -1,0 +1,60 @@
+# The headline experiment's curriculum arm: TRPO on the grooved slope (the thesis' footholds, section 4.8),
+# every env on its own slope (`terrain_levels`, legged_gym's terrain curriculum): an env whose episode got
+# 30% of the way up the course goes one level steeper, one that fell short of 10% one level easier, and an
+# env past 45 degrees goes back to a random slope so that the easier ones are not forgotten. The goal: the
+# deterministic policy reaches the top of 36 degrees (and 45, which the thesis never reached) within 10M
+# env steps. The arms to compare it with, same budget and seed:
+#   climb train configs/ant_grooved_curriculum.yaml --set curriculum.kind=fixed \
+#       --set curriculum.fixed.level="{slope_deg: 36.0, start_x: 2.0}"           # no curriculum
+#   climb train configs/ant_multislope_trpo.yaml --set train.total_steps=10000000  # the thesis' course
+# Every episode starts 1 m before the slope (start_x). Eval: each level, eval/max_level_climbed.
+name: ant_grooved_curriculum
+
+env:
+  id: climb/AntGroovedSlope-v0
+  kwargs:
+    course: grooved-18      # 3 m flat, 8 m grooved slope, 2 m flat; the curriculum sets the angle
+    reward_mode: climb
+  max_episode_steps: 1000
+
+algo:
+  name: trpo
+  max_kl: 0.01
+  policy_net: {hidden_sizes: [64, 64], activation: tanh}
+  value_net: {hidden_sizes: [64, 64], activation: tanh}
+  value_minibatch_size: 256
+
+workers:
+  num_workers: 2
+  envs_per_worker: 4
+
+train:
+  total_steps: 10000000
+  steps_per_iteration: 16384
+  seed: 0
+
+checkpoint:
+  every: 20
+  keep: 3
+
+logging:
+  eval_every: 20
+  eval_episodes: 2
+
+curriculum:
+  kind: terrain_levels
+  terrain_levels:
+    levels:
+      - {slope_deg: 0.0, start_x: 2.0}
+      - {slope_deg: 5.0, start_x: 2.0}
+      - {slope_deg: 10.0, start_x: 2.0}
+      - {slope_deg: 15.0, start_x: 2.0}
+      - {slope_deg: 20.0, start_x: 2.0}
+      - {slope_deg: 25.0, start_x: 2.0}
+      - {slope_deg: 30.0, start_x: 2.0}
+      - {slope_deg: 36.0, start_x: 2.0}
+      - {slope_deg: 40.0, start_x: 2.0}
+      - {slope_deg: 45.0, start_x: 2.0}
+    promote_progress: 0.3
+    demote_progress: 0.1
+    initial_levels: 2
