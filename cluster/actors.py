@@ -2,8 +2,9 @@
 
 The plain classes know nothing of Ray (they can be driven in one process, which is how the collection
 benchmark measures its baseline, how ``cluster.backend.InlineBackend`` runs them and how the tests exercise
-them without a cluster). The shells made by :func:`remote_worker_class` / :func:`remote_learner_class` add
-only placement and restart policy. Neither class knows which algorithm it serves: the learner talks to it
+them without a cluster). The Ray shells (``cluster.backend.RayBackend.start_actor``, and
+:func:`remote_worker_class` for tests and benchmarks that start a worker alone) add only placement and
+restart policy. Neither class knows which algorithm it serves: the learner talks to it
 through ``algos.base.Algorithm``, the worker builds its policy through ``cluster.build``.
 
 Constructor arguments are small frozen dataclasses (``cluster.build.WorkerSpec`` / ``LearnerSpec``):
@@ -342,12 +343,6 @@ def remote_worker_class(max_restarts: int = 3, num_cpus: float = 1.0):
     weightless actor. The driver instead catches the error, re-sends weights and levels, then re-submits.
     """
     return ray.remote(RolloutWorker).options(max_restarts=max_restarts, max_task_retries=0, num_cpus=num_cpus)
-
-
-def remote_learner_class(num_cpus: float = 1.0, num_gpus: float = 0.0):
-    """``ray.remote`` shell of :class:`Learner`. No restarts: a learner's state lives only in checkpoints."""
-    return ray.remote(Learner).options(max_restarts=0, max_task_retries=0, num_cpus=num_cpus,
-                                       num_gpus=num_gpus)
 
 
 # ----------------------------------------------------------------------------------------------------------
