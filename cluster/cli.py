@@ -6,7 +6,12 @@ Subcommands::
     climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET] [--level KEY=VALUE ...] [--video out.mp4]
                [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
+    climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
+    climb --version
+
+CONFIG is a YAML file or the name of a shipped experiment (``climb train default``; see
+:mod:`cluster.shipped`).
 
 ``train`` runs in local single-node mode by default (an embedded Ray sized to the machine);
 ``--address auto`` (or the RAY_ADDRESS variable) joins a running cluster instead.
@@ -34,6 +39,7 @@ from typing import Any
 import yaml
 
 from climb.cli import register as register_env_commands
+from cluster import __version__, shipped
 from cluster.errors import CheckpointError, ConfigError, LearnerDiedError, WorkersLostError
 
 __all__ = ["build_parser", "main", "resolve_run_dir"]
@@ -190,6 +196,27 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------------
+# configs
+# ------------------------------------------------------------------------------------------------
+
+
+def _cmd_configs(args: argparse.Namespace) -> int:
+    if args.action == "show":
+        if not args.name:
+            raise _UsageError("configs show: give the NAME of an experiment (`climb configs` lists them)")
+        sys.stdout.write(shipped.path_of(args.name).read_text())
+        return 0
+    if args.name:
+        raise _UsageError(f"configs: unexpected {args.name!r}; did you mean `climb configs show {args.name}`")
+    width = max(len(n) for n in shipped.names())
+    for name in shipped.names():
+        print(f"{name:<{width}}  {shipped.describe(name)}")
+    print(f"\n`climb train NAME` runs one; `climb configs show NAME > my.yaml` copies one to edit "
+          f"(files in {shipped.CONFIG_DIR})")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------
 # parser
 # ------------------------------------------------------------------------------------------------
 
@@ -199,10 +226,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="climb",
         description="Train simulated legged robots to climb with RL, on one machine or a Ray cluster.",
     )
+    parser.add_argument("--version", action="version", version=f"climb-rl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("train", help="train an experiment (local single-node Ray unless --address)")
-    p.add_argument("config", help="experiment YAML, e.g. configs/default.yaml")
+    p.add_argument("config", help="experiment YAML or shipped name, e.g. configs/default.yaml or default")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set algo.max_kl=0.02 (repeatable)")
     p.add_argument("--address", default=None,
@@ -228,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("submit", help="submit `climb train CONFIG` as a Ray job to a running cluster")
-    p.add_argument("config", help="experiment YAML inside the repository (uploaded as working dir)")
+    p.add_argument("config", help="experiment YAML inside the uploaded working dir, or a shipped name")
     p.add_argument("--address", required=True, help="Ray job server, e.g. http://HOST:8265")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override (repeatable)")
@@ -238,6 +266,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="interpreter of the job entrypoint (default: this python for 127.0.0.1, else climb)")
     p.add_argument("--no-wait", action="store_true", help="return after submitting instead of following logs")
     p.set_defaults(func=_cmd_submit)
+
+    p = sub.add_parser("configs", help="list the shipped experiments, or print one with `show NAME`")
+    p.add_argument("action", nargs="?", choices=["list", "show"], default="list")
+    p.add_argument("name", nargs="?", default=None, help="experiment name (for show)")
+    p.set_defaults(func=_cmd_configs)
 
     register_env_commands(sub)  # envs, preview
     return parser

@@ -38,7 +38,7 @@ from typing import Any
 
 import yaml
 
-from cluster import registry
+from cluster import registry, shipped
 from cluster.builder import build_dataclass, coerce, to_plain
 from cluster.errors import ConfigError
 from cluster.sections import AlgoSection, ExperimentConfig
@@ -196,15 +196,14 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> ExperimentCo
     """Read a YAML experiment file, apply ``--set`` overrides, build and validate the config.
 
     Args:
-        path: YAML file.
+        path: YAML file, or the name of a shipped experiment (``default``; see :mod:`cluster.shipped`).
         overrides: ``"dotted.key=value"`` strings, applied in order after the file is read.
 
     Raises:
-        ConfigError: file missing or not YAML, or any invalid field (named with its dotted path).
+        ConfigError: neither a file nor a shipped name, not YAML, or any invalid field (named with its
+            dotted path).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config: file {str(path)!r} does not exist")
+    path = shipped.resolve(path)
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:

@@ -121,7 +121,8 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
     """Validate the config locally, then submit ``climb train CONFIG`` as a Ray job.
 
     Args:
-        config_path: YAML inside ``working_dir`` (the job sees the uploaded copy, by relative path).
+        config_path: YAML inside ``working_dir`` (the job sees the uploaded copy, by relative path), or
+            the name of a shipped experiment (passed on as it is).
         address: job server, e.g. ``http://HOST:8265``.
         overrides: ``--set`` strings passed on to the job (checked here first).
         logdir: ``--logdir`` for the job. Without it runs land in ``runs/`` of the job's temporary copy
@@ -148,19 +149,22 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
             "absolute path on storage the cluster's nodes see, e.g. --set transfer.checkpoint=/runs/<run>"
         )
     root = Path(working_dir or repo_root()).resolve()
-    config_abs = Path(config_path).resolve()
-    try:
-        relative = config_abs.relative_to(root)
-    except ValueError:
-        raise ConfigError(
-            f"config: {str(config_path)!r} is outside the uploaded working dir {str(root)!r}; put it inside"
-        ) from None
+    if Path(config_path).is_file():
+        try:
+            job_config = Path(config_path).resolve().relative_to(root).as_posix()
+        except ValueError:
+            raise ConfigError(
+                f"config: {str(config_path)!r} is outside the uploaded working dir {str(root)!r}; put it "
+                "inside"
+            ) from None
+    else:  # a shipped experiment's name: the job's climb has the same shipped files
+        job_config = str(config_path)
     if python is None and _is_local(address):
         python = sys.executable
-    entrypoint = train_entrypoint(relative.as_posix(), overrides, logdir, python)
+    entrypoint = train_entrypoint(job_config, overrides, logdir, python)
     return submit_entrypoint(
         address, entrypoint, root, excludes=job_excludes(root, cfg.logging.logdir, logdir),
-        metadata={"config": relative.as_posix()}, submission_id=submission_id,
+        metadata={"config": job_config}, submission_id=submission_id,
     )
 
 
