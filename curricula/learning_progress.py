@@ -62,6 +62,7 @@ class LearningProgressCurriculum(Curriculum):
                  seed: int = 0) -> None:
         super().__init__(num_envs, value_key)
         self.config = config
+        self._base = copy.deepcopy(config.base)  # the config's dicts are the caller's: nothing shared
         self._keys = list(config.ranges)
         self._low = np.array([config.ranges[k][0] for k in self._keys])
         self._high = np.array([config.ranges[k][1] for k in self._keys])
@@ -85,7 +86,7 @@ class LearningProgressCurriculum(Curriculum):
     # -- levels and the unit cube
 
     def _to_level(self, u: np.ndarray | Sequence[float]) -> dict[str, Any]:
-        level = copy.deepcopy(self.config.base)
+        level = copy.deepcopy(self._base)
         for k, key in enumerate(self._keys):
             low, high = float(self._low[k]), float(self._high[k])
             level[key] = min(max(low + float(u[k]) * (high - low), low), high)

@@ -160,3 +160,15 @@ def test_long_files_say_why():
         if lines > MAX_FILE_LINES:
             doc = ast.get_docstring(ast.parse(text)) or ""
             assert "Long file:" in doc, f"{path.relative_to(REPO)}: {lines} lines, no 'Long file:' reason"
+
+
+SKIP_CALLS = re.compile(r"\bpytest\.(importorskip|skip)\(|\bmark\.(skip|skipif)\b")
+
+
+def test_no_test_skips_itself():
+    # The dev extras (sb3-contrib and SB3 for the lockstep tests, matplotlib, ...) are part of `make test`:
+    # a missing one must fail the suite, not skip the tests that compare against it.
+    offenders = [f"{path.relative_to(REPO)}:{n}" for path in sorted((REPO / "tests").rglob("*.py"))
+                 for n, line in enumerate(path.read_text().splitlines(), 1)
+                 if SKIP_CALLS.search(line) and path.name != "test_architecture.py"]
+    assert not offenders, f"tests that skip: {offenders}"

@@ -203,3 +203,56 @@ def test_explained_variance():
     assert explained_variance(y, y) == pytest.approx(1.0)
     assert explained_variance(torch.full((4,), 2.5), y) == pytest.approx(0.0)
     assert math.isnan(explained_variance(y, torch.ones(4)))
+
+
+def _gae_reference(r, v, nv, term, trunc, gamma, lam):
+    """GAE written as the textbook double loop, one env and one step at a time."""
+    t_len, n_env = r.shape
+    adv = torch.zeros(t_len, n_env, dtype=torch.float64)
+    for n in range(n_env):
+        for t in range(t_len):
+            total, weight = 0.0, 1.0
+            for k in range(t, t_len):
+                delta = r[k, n] + gamma * (0.0 if term[k, n] else nv[k, n]) - v[k, n]
+                total += weight * float(delta)
+                if term[k, n] or trunc[k, n]:
+                    break
+                weight *= gamma * lam
+            adv[t, n] = total
+    return adv
+
+
+@pytest.mark.parametrize(("t_len", "seed"), [(1, 0), (2, 1), (7, 2), (40, 3)])
+def test_gae_matches_the_textbook_sum_on_every_row(t_len, seed):
+    gen = torch.Generator().manual_seed(seed)
+    shape = (t_len, 3)
+    r, v, nv = (torch.randn(shape, generator=gen, dtype=torch.float64) for _ in range(3))
+    term = torch.rand(shape, generator=gen) < 0.15
+    trunc = (torch.rand(shape, generator=gen) < 0.15) & ~term
+    term[-1, 0], trunc[-1, 0] = False, False   # env 0's last episode is unfinished: it bootstraps
+    term[-1, 1], trunc[-1, 1] = False, True    # env 1's ends at a time limit on the last row
+    adv, ret = gae(r, v, nv, term, trunc, 0.97, 0.9)
+    expected = _gae_reference(r, v, nv, term, trunc, 0.97, 0.9)
+    torch.testing.assert_close(adv, expected)
+    torch.testing.assert_close(ret, expected + v)
+
+
+def test_flat_grad_gives_zeros_for_a_parameter_the_output_does_not_use():
+    used = torch.tensor([1.0, 2.0], requires_grad=True)
+    unused = torch.ones(3, requires_grad=True)
+    g = flat_grad((used**2).sum(), [used, unused])
+    torch.testing.assert_close(g, torch.tensor([2.0, 4.0, 0.0, 0.0, 0.0]))
+
+
+def test_polyak_blends_trainable_parameters_and_copies_frozen_ones():
+    target = [torch.nn.Parameter(torch.zeros(3)), torch.nn.Parameter(torch.zeros(2))]
+    source = [torch.nn.Parameter(torch.full((3,), 4.0)), torch.nn.Parameter(torch.full((2,), 4.0),
+                                                                          requires_grad=False)]
+    polyak_update(target, source, 0.25)
+    torch.testing.assert_close(target[0].detach(), torch.full((3,), 1.0))   # trainable: blended
+    assert torch.equal(target[1].detach(), source[1].detach())               # frozen: copied
+
+
+def test_polyak_refuses_lists_of_different_lengths():
+    with pytest.raises(ValueError):
+        polyak_update([torch.zeros(2)], [torch.zeros(2), torch.zeros(2)], 0.5)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import sb3_contrib  # a dev extra, installed by `make test`: missing, this module fails (never skips)
 import torch
 from torch import nn
 
@@ -37,8 +38,6 @@ from algos.config import NetConfig, TRPOConfig
 from algos.networks import gaussian_kl
 from algos.storage import TransitionBatch
 from algos.trpo import TRPO
-
-sb3_contrib = pytest.importorskip("sb3_contrib")
 
 torch.set_num_threads(1)
 

@@ -273,7 +273,6 @@ def test_train_eval_resume_through_the_cli(ray_two_cpus, tmp_path, capsys):
 
 
 def test_value_errors_found_later_are_one_line_unless_debugging(capsys, monkeypatch, tmp_path):
-    pytest.importorskip("climb.cli")
     out = str(tmp_path / "course.gif")
     code, _, err = _run(["preview", "flat", "--out", out], capsys)
     _assert_one_line_error(code, err, "must end in .png or .mp4")

@@ -1,0 +1,219 @@
+"""Mutation testing of the learning code with mutmut: how many single-line bugs the fast tests catch.
+
+Not part of ``make test`` (hours on two cores for everything). For each target (a source file and the
+fast tests that guard it) this copies the packages and tests into a scratch folder, runs ``mutmut run``
+there with the target's tests only, and writes a report: the score per file and every surviving mutant
+with its diff and a one-line verdict from ``benchmarks/mutation_verdicts.yaml`` (written by whoever
+read the mutant: ``equivalent: ...`` or ``missing test: ...``, then the test that now kills it).
+
+    python benchmarks/mutation.py                         # every target, one core
+    python benchmarks/mutation.py --targets maths ddpg    # some of them
+    python benchmarks/mutation.py --list                  # the targets and their tests
+    python benchmarks/mutation.py --max-children 2 --out benchmarks/results/mutation.md
+
+The repository is never touched: mutmut works in the scratch folder (``--workdir``, default a temporary
+folder that is deleted afterwards unless ``--keep``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("algos", "climb", "cluster", "curricula")
+VERDICTS = REPO / "benchmarks" / "mutation_verdicts.yaml"
+
+
+@dataclass(frozen=True)
+class Target:
+    source: str
+    tests: tuple[str, ...]
+
+
+TARGETS: dict[str, Target] = {
+    "maths": Target("algos/maths.py", ("tests/algos/test_maths.py", "tests/algos/test_update_paths.py")),
+    "trpo": Target("algos/trpo.py", ("tests/algos/test_trpo.py", "tests/algos/test_update_paths.py",
+                                     "tests/algos/test_trpo_vs_sb3.py")),
+    "ddpg": Target("algos/ddpg.py", ("tests/algos/test_ddpg.py", "tests/algos/test_update_paths.py")),
+    "exploration": Target("algos/exploration.py", ("tests/algos/test_exploration.py",)),
+    "polyrl": Target("algos/polyrl.py", ("tests/algos/test_exploration.py",
+                                         "tests/algos/test_update_paths.py")),
+    "transfer": Target("algos/transfer.py", ("tests/algos/test_transfer.py",)),
+    "threshold": Target("curricula/threshold.py", ("tests/curricula",)),
+    "terrain_levels": Target("curricula/terrain_levels.py", ("tests/curricula",)),
+    "schedule": Target("curricula/schedule.py", ("tests/curricula",)),
+    "learning_progress": Target("curricula/learning_progress.py", ("tests/curricula",)),
+    "curricula_base": Target("curricula/base.py", ("tests/curricula",)),
+}
+
+_STATUS = re.compile(r"^\s*(?P<name>\S+__mutmut_\d+):\s*(?P<status>[a-z ]+?)\s*$")
+
+
+def _prepare(work: Path, target: Target) -> None:
+    for package in PACKAGES:
+        shutil.copytree(REPO / package, work / package, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(REPO / "tests", work / "tests", ignore=shutil.ignore_patterns("__pycache__"))
+    package = target.source.split("/")[0]
+    others = [p for p in PACKAGES if p != package]
+    text = (REPO / "pyproject.toml").read_text()
+    text = text.split("[tool.pytest.ini_options]")[0]  # mutmut passes its own pytest arguments
+    text += (
+        "\n[tool.pytest.ini_options]\n"
+        'markers = ["slow: end-to-end or learning tests"]\n'
+        "\n[tool.mutmut]\n"
+        f"source_paths = [{package!r}]\n"
+        f"only_mutate = [{target.source!r}]\n"
+        f"also_copy = {others!r}\n"
+        f"pytest_add_cli_args_test_selection = {list(target.tests)!r}\n"
+        'pytest_add_cli_args = ["-q", "-p", "no:cacheprovider", "-m", "not slow", "--timeout=300"]\n'
+    )
+    (work / "pyproject.toml").write_text(text)
+
+
+def _mutmut(work: Path, *args: str, timeout: float | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": ""}
+    return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=work, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def run_target(name: str, target: Target, workdir: Path, max_children: int) -> dict:
+    work = workdir / name
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    _prepare(work, target)
+    start = time.perf_counter()
+    run = _mutmut(work, "run", "--max-children", str(max_children))
+    seconds = time.perf_counter() - start
+    listing = _mutmut(work, "results", "--all", "true")
+    statuses: dict[str, str] = {}
+    for line in listing.stdout.splitlines():
+        m = _STATUS.match(line)
+        if m:
+            statuses[m["name"]] = m["status"]
+    survivors = {}
+    for mutant, status in statuses.items():
+        if status in ("survived", "no tests"):
+            survivors[mutant] = _mutmut(work, "show", mutant).stdout.strip()
+    if run.returncode != 0 and not statuses:
+        raise RuntimeError(f"mutmut run failed for {name}:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
+    return {"name": name, "target": target, "statuses": statuses, "survivors": survivors, "seconds": seconds}
+
+
+def _verdicts() -> dict[str, str]:
+    if not VERDICTS.is_file():
+        return {}
+    return {str(k): str(v) for k, v in (yaml.safe_load(VERDICTS.read_text()) or {}).items()}
+
+
+def report(results: list[dict], argv: list[str], max_children: int) -> str:
+    verdicts = _verdicts()
+    lines = [
+        "# Mutation testing of the learning code (mutmut)",
+        "",
+        f"Command: `python benchmarks/{Path(__file__).name} {' '.join(argv)}`".rstrip() + "  ",
+        f"Date (UTC): {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M}; machine: nproc={os.cpu_count()}, "
+        f"max children {max_children}; mutmut {_mutmut_version()}.",
+        "",
+        "Each mutant is one small change mutmut makes to one line (an operator, a constant, a keyword). "
+        "*killed*: a fast test (`-m 'not slow'`) of the file's tests failed; *survived*: all passed. "
+        "Score = killed / (killed + survived); timeouts count as killed, *no tests* (no listed test "
+        "runs that function) as survived.",
+        "",
+        "| file | tests | mutants | killed | survived | timeout | no tests | score | minutes |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        counts: dict[str, int] = {}
+        for status in r["statuses"].values():
+            counts[status] = counts.get(status, 0) + 1
+        killed = counts.get("killed", 0) + counts.get("timeout", 0)
+        alive = counts.get("survived", 0) + counts.get("no tests", 0)
+        score = killed / (killed + alive) if killed + alive else float("nan")
+        tests = ", ".join(f"`{Path(t).name}`" for t in r["target"].tests)
+        lines.append(
+            f"| `{r['target'].source}` | {tests} | {len(r['statuses'])} | {counts.get('killed', 0)} | "
+            f"{counts.get('survived', 0)} | {counts.get('timeout', 0)} | {counts.get('no tests', 0)} | "
+            f"{score:.1%} | {r['seconds'] / 60:.1f} |"
+        )
+    lines += ["", "## Surviving mutants", ""]
+    unjudged = 0
+    for r in results:
+        if not r["survivors"]:
+            continue
+        lines += [f"### {r['target'].source}", ""]
+        for mutant, diff in sorted(r["survivors"].items(), key=lambda kv: _mutant_number(kv[0])):
+            verdict = verdicts.get(mutant)
+            unjudged += verdict is None
+            lines += [f"- `{mutant}`: {verdict or '**no verdict yet**'}", "", "```diff", *_diff_body(diff),
+                      "```", ""]
+    lines.insert(12, f"Survivors without a verdict: {unjudged}.\n")
+    return "\n".join(lines) + "\n"
+
+
+def _mutant_number(name: str) -> tuple[str, int]:
+    head, _, number = name.rpartition("__mutmut_")
+    return head, int(number) if number.isdigit() else 0
+
+
+def _diff_body(diff: str) -> list[str]:
+    keep = [line for line in diff.splitlines() if line.startswith(("+", "-", "@@")) and not
+            line.startswith(("+++", "---"))]
+    return keep or diff.splitlines()[:20]
+
+
+def _mutmut_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("mutmut")
+    except Exception:  # noqa: BLE001 - only for the report line
+        return "?"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--targets", nargs="+", choices=sorted(TARGETS), default=sorted(TARGETS))
+    parser.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
+    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "mutation.md")
+    parser.add_argument("--workdir", type=Path, default=None,
+                        help="scratch folder (default: a temporary one)")
+    parser.add_argument("--keep", action="store_true", help="keep the scratch folder")
+    parser.add_argument("--list", action="store_true", help="print the targets and exit")
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, target in TARGETS.items():
+            print(f"{name:<18} {target.source:<32} {' '.join(target.tests)}")
+        return 0
+    workdir = args.workdir or Path(tempfile.mkdtemp(prefix="climb-mutation-"))
+    results = []
+    try:
+        for name in args.targets:
+            print(f"mutation: {name} ...", flush=True)
+            results.append(run_target(name, TARGETS[name], workdir, args.max_children))
+            survived = len(results[-1]["survivors"])
+            print(f"mutation: {name}: {len(results[-1]['statuses'])} mutants, {survived} alive, "
+                  f"{results[-1]['seconds'] / 60:.1f} min", flush=True)
+            args.out.write_text(report(results, argv, args.max_children))
+    finally:
+        if not args.keep and args.workdir is None:
+            shutil.rmtree(workdir, ignore_errors=True)
+    print(f"mutation: report in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
