@@ -123,8 +123,10 @@ def _init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
         ray.init(address=address, log_to_driver=True)
     else:
         need = cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
-        ray.init(num_cpus=int(max(os.cpu_count() or 1, math.ceil(need))), include_dashboard=False,
-                 log_to_driver=True)
+        # address="local": a new embedded instance even when another Ray runs on this machine (a `ray start`
+        # head, another run); without it ray.init() would join that one
+        ray.init(address="local", num_cpus=int(max(os.cpu_count() or 1, math.ceil(need))),
+                 include_dashboard=False, log_to_driver=True)
     return True
 
 
