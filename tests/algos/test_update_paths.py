@@ -217,3 +217,67 @@ def test_without_an_upper_bound_the_same_straight_line_keeps_the_chain():
                        restart_prob=0.0, max_chain_length=0)
     e = _straight_line(cfg)
     assert e.exits_gyration[0] == 0 and (e.in_chain[0] or e.exits_box[0] == 1)
+
+
+# ------------------------------------------------------------------ DDPG bookkeeping (mutation survivors)
+
+METRIC_KEYS = {"critic_loss", "actor_loss", "mean_q", "grad_steps", "buffer_size", "exploration_buffer_size"}
+
+
+def _plain_ddpg(**kw) -> DDPG:
+    base = dict(actor_net=TINY, critic_net=TINY, batch_size=8, buffer_size=200, learning_starts=0)
+    return DDPG(OBS, ACT, LOW, HIGH, DDPGConfig(**{**base, **kw}), seed=0)
+
+
+def test_ddpg_update_metrics_name_and_value_every_field():
+    algo = _plain_ddpg(policy_delay=2, utd_ratio=1.0)
+    m = algo.update(_transitions(1, False, False))  # one step: a critic step, no actor step yet
+    assert set(m) == METRIC_KEYS
+    assert m["grad_steps"] == 1 and m["buffer_size"] == 1 and m["exploration_buffer_size"] == 0
+    assert math.isfinite(m["critic_loss"]) and math.isfinite(m["mean_q"]) and math.isnan(m["actor_loss"])
+    m = algo.update(_transitions(1, False, False, seed=1))  # the second step is an actor step
+    assert math.isfinite(m["actor_loss"])
+
+
+def test_ddpg_update_without_a_batch_adds_nothing_and_earns_no_steps():
+    algo = _plain_ddpg(utd_ratio=1.0)
+    algo.update(_transitions(4, False, False))
+    m = algo.update(None)
+    assert m["grad_steps"] == 0 and m["buffer_size"] == 4 and algo.env_steps == 4
+
+
+@pytest.mark.parametrize(("learning_starts", "first", "steps"), [(0, 1, 1), (1, 1, 1), (5, 5, 5), (5, 4, 0)])
+def test_ddpg_learning_starts_at_exactly_that_many_transitions(learning_starts, first, steps):
+    algo = _plain_ddpg(learning_starts=learning_starts, utd_ratio=1.0)
+    assert algo.update(_transitions(first, False, False))["grad_steps"] == steps
+
+
+@pytest.mark.parametrize(("fraction", "n_d"), [(0.0, 8), (0.25, 6), (1.0, 1)])
+def test_the_exploration_share_of_a_minibatch_keeps_at_least_one_policy_row(fraction, n_d):
+    algo = _plain_ddpg(exploration_buffer="separate", exploration_batch_fraction=fraction, utd_ratio=1e-9)
+    data = _transitions(10, False, False)
+    algo.add(data)
+    explore = _transitions(1, False, False, seed=3)
+    explore.exploratory[:] = True
+    algo.add(explore)  # B^e holds exactly one transition: it is used
+    assert algo._sample()[1] == n_d
+    before = algo.actor_steps
+    algo._gradient_step()
+    assert algo.actor_steps == before + 1  # even a single policy row trains the actor
+
+
+def _grad_norm(module: nn.Module) -> float:
+    grads = [p.grad.flatten() for p in module.parameters() if p.grad is not None]
+    return float(torch.cat(grads).norm()) if grads else 0.0
+
+
+def test_ddpg_clips_the_gradients_it_steps_with():
+    algo = _plain_ddpg(max_grad_norm=1e-3)
+    algo.add(_transitions(8, False, False))
+    algo._gradient_step()
+    assert 0.0 < _grad_norm(algo.critic) <= 1e-3 * (1 + 1e-4)
+    assert 0.0 < _grad_norm(algo.actor) <= 1e-3 * (1 + 1e-4)
+    free = _plain_ddpg(max_grad_norm=0.0)  # 0: no clipping
+    free.add(_transitions(8, False, False))
+    free._gradient_step()
+    assert _grad_norm(free.critic) > 1e-2
