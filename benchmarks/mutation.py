@@ -45,8 +45,11 @@ class Target:
 TARGETS: dict[str, Target] = {
     "maths": Target("algos/maths.py", ("tests/algos/test_maths.py", "tests/algos/test_update_paths.py")),
     "trpo": Target("algos/trpo.py", ("tests/algos/test_trpo.py", "tests/algos/test_update_paths.py",
-                                     "tests/algos/test_trpo_vs_sb3.py")),
-    "ddpg": Target("algos/ddpg.py", ("tests/algos/test_ddpg.py", "tests/algos/test_update_paths.py")),
+                                     "tests/algos/test_trpo_vs_sb3.py", "tests/algos/test_transfer.py",
+                                     "tests/algos/test_algorithm_protocol.py")),
+    "ddpg": Target("algos/ddpg.py", ("tests/algos/test_ddpg.py", "tests/algos/test_update_paths.py",
+                                     "tests/algos/test_transfer.py",
+                                     "tests/algos/test_algorithm_protocol.py")),
     "exploration": Target("algos/exploration.py", ("tests/algos/test_exploration.py",)),
     "polyrl": Target("algos/polyrl.py", ("tests/algos/test_exploration.py",
                                          "tests/algos/test_update_paths.py")),
