@@ -281,3 +281,16 @@ def test_ddpg_clips_the_gradients_it_steps_with():
     free.add(_transitions(8, False, False))
     free._gradient_step()
     assert _grad_norm(free.critic) > 1e-2
+
+
+def test_ddpg_add_takes_a_mapping_checks_each_shape_and_counts_every_transition():
+    algo = _plain_ddpg()
+    flat = _transitions(5, False, True).flatten()
+    assert algo.add(dict(flat)) == 5 and algo.add(_transitions(1, False, False)) == 1
+    assert algo.env_steps == 6 and algo.buffer_size == 6
+    bad = dict(flat, actions=np.zeros((5, ACT + 1)))  # only the actions are wrong
+    with pytest.raises(ValueError, match=r"expected \(B, 3\)/\(B, 2\)"):
+        algo.add(bad)
+    with pytest.raises(ValueError, match=r"expected \(B, 3\)/\(B, 2\)"):
+        algo.add(dict(flat, obs=np.zeros((5, OBS + 1)), next_obs=np.zeros((5, OBS + 1))))
+    assert algo.env_steps == 6
