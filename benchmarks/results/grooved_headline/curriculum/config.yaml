@@ -66,7 +66,7 @@ workers:
   cpus_per_worker: 1.0
   max_restarts: 3
 train:
-  total_steps: 3014656
+  total_steps: 10000000
   steps_per_iteration: 16384
   seed: 0
   chunk_steps: 64
@@ -78,8 +78,8 @@ checkpoint:
   keep: 3
   save_replay_buffer: false
 logging:
-  logdir: /work/pilot/runs
-  run_name: grooved_pilot
+  logdir: /work/exp-runs/headline
+  run_name: null
   video_every: 0
   video_steps: 500
   eval_every: 20
