@@ -105,7 +105,8 @@ class RolloutWorker:
         return os.getpid()
 
     def info(self) -> dict:
-        """``{"pid", "incarnation", "weights_version", "levels", "worker_index", "num_envs", "hostname"}``."""
+        """``{"pid", "incarnation", "weights_version", "levels", "worker_index", "num_envs", "hostname",
+        "node_id"}``; ``node_id`` is the Ray node's (None outside Ray)."""
         return {
             "levels": self._levels,
             "pid": os.getpid(),
@@ -114,6 +115,7 @@ class RolloutWorker:
             "worker_index": self.worker_index,
             "num_envs": self.spec.num_envs,
             "hostname": os.uname().nodename,
+            "node_id": ray_node_id(),
         }
 
     # -- driver -> worker ----------------------------------------------------------------------------------
@@ -262,6 +264,21 @@ class Learner:
     def get_device(self) -> str:
         return self.device
 
+    def info(self) -> dict:
+        """``{"pid", "device", "hostname", "node_id"}`` (``node_id``: the Ray node's, None outside Ray)."""
+        return {"pid": os.getpid(), "device": self.device, "hostname": os.uname().nodename,
+                "node_id": ray_node_id()}
+
+    def prefetch(self, *batches) -> int:
+        """Nothing, on batches that Ray has copied onto this actor's node to call it.
+
+        Ray fetches the arguments of an actor call when the call arrives, even while an earlier call still
+        runs. The driver sends every accepted batch of a worker on another node here as soon as it arrives
+        (``cluster.pool.WorkerPool``), so that it is on this node before the update asks for it: the update
+        does not wait for the transfer, and the batch outlives its worker's node. Returns how many came.
+        """
+        return len(batches)
+
     def load_pretrained(self, source, freeze=(), residual: bool = False,
                         load_critic: bool = True, freeze_normalizer: bool | None = None) -> list[str]:
         """Frozen-layer transfer (thesis 4.9): start from ``source`` and freeze the named layers.
@@ -346,6 +363,11 @@ def remote_worker_class(max_restarts: int = 3, num_cpus: float = 1.0):
 
 
 # ----------------------------------------------------------------------------------------------------------
+def ray_node_id() -> str | None:
+    """The Ray node this process runs on (hex id), or None when this process is not part of a Ray cluster."""
+    return ray.get_runtime_context().get_node_id() if ray.is_initialized() else None
+
+
 def _cpu_copy(obj):
     """``obj`` with every torch tensor inside (dicts, lists, tuples) replaced by a detached CPU copy."""
     if isinstance(obj, torch.Tensor):

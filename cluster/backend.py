@@ -33,11 +33,21 @@ class RayBackend:
         self.actor_errors: tuple[type[BaseException], ...] = (ray.exceptions.RayActorError,)
 
     def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
-                    num_gpus: float = 0.0) -> Any:
+                    num_gpus: float = 0.0, resources: dict[str, float] | None = None,
+                    spread: bool = False) -> Any:
         """``cls(*args)`` as an actor. ``max_task_retries=0``: a silent retry would run on a restarted,
-        weightless actor (the pool re-synchronises it and resubmits instead)."""
-        return self.ray.remote(cls).options(max_restarts=max_restarts, max_task_retries=0, num_cpus=num_cpus,
-                                            num_gpus=num_gpus).remote(*args)
+        weightless actor (the pool re-synchronises it and resubmits instead).
+
+        ``resources``: custom Ray resources it needs besides CPUs and GPUs. ``spread``: Ray's ``SPREAD``
+        scheduling strategy (the actors started so go to the nodes in turn, as far as they have room; a
+        restart after its node is lost goes to any node with room), else Ray's default strategy.
+        """
+        options: dict[str, Any] = {"max_restarts": max_restarts, "max_task_retries": 0, "num_cpus": num_cpus,
+                                   "num_gpus": num_gpus,
+                                   "scheduling_strategy": "SPREAD" if spread else "DEFAULT"}
+        if resources:
+            options["resources"] = dict(resources)
+        return self.ray.remote(cls).options(**options).remote(*args)
 
     def get(self, ref: Any, timeout: float | None = None) -> Any:
         return self.ray.get(ref, timeout=timeout)
@@ -54,6 +64,14 @@ class RayBackend:
     def cluster_resources(self) -> dict[str, float]:
         return dict(self.ray.cluster_resources())
 
+    def node_resources(self) -> list[dict[str, float]]:
+        """The total resources of every live node (``CPU``, ``GPU``, custom ones)."""
+        return [dict(node["Resources"]) for node in self.ray.nodes() if node.get("Alive")]
+
+    def node_id(self) -> str | None:
+        """The id of the node this process (the driver) runs on."""
+        return self.ray.get_runtime_context().get_node_id()
+
 
 # -- in-process --------------------------------------------------------------------------------------
 
@@ -63,7 +81,7 @@ class _Never(Exception):
 
 
 class _Exceptions:
-    RayActorError = ActorUnavailableError = GetTimeoutError = _Never
+    RayActorError = ActorUnavailableError = GetTimeoutError = ObjectLostError = _Never
 
 
 class _Ref:
@@ -121,7 +139,8 @@ class InlineBackend:
         self.cpus = float(cpus)
 
     def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
-                    num_gpus: float = 0.0) -> _Handle:
+                    num_gpus: float = 0.0, resources: dict[str, float] | None = None,
+                    spread: bool = False) -> _Handle:
         return _Handle(cls(*args))
 
     def get(self, ref: Any, timeout: float | None = None) -> Any:
@@ -143,3 +162,10 @@ class InlineBackend:
 
     def cluster_resources(self) -> dict[str, float]:
         return {"CPU": self.cpus}
+
+    def node_resources(self) -> list[dict[str, float]]:
+        """One node: this process."""
+        return [self.cluster_resources()]
+
+    def node_id(self) -> str | None:
+        return None

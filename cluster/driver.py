@@ -14,6 +14,12 @@ that resumes from it. Ctrl-C (and SIGTERM, which ``ray job stop`` sends) writes 
 normally; losing more workers than allowed writes one and raises :class:`WorkersLostError`, and an env
 that refuses a curriculum level writes one and raises ``LevelRejectedError`` (exit code 2 in the CLI).
 
+Several nodes (``cluster.run``): the workers are spread over the nodes, the learner goes where its
+resources are, and ``workers.json`` names the node of every actor. A lost worker node is a worker fault
+like any other (its workers come back on the nodes that have room); a lost learner node is a learner
+death. The batches of workers on other nodes are copied onto the learner's node as they arrive, so a node
+lost after that takes none of them with it (one lost before its copy ends the run with a checkpoint).
+
 Transfer (``transfer:`` in the config, thesis 4.9): a fresh run validates the source checkpoint before
 any actor starts, sends its algorithm state to the learner (``Learner.load_pretrained``: load, optional
 residual head, freeze) and builds the workers' policy copies with the same structure. A resumed run

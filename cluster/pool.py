@@ -9,6 +9,12 @@ backend (``cluster.backend``: Ray, or in-process), and is the only place that ha
   re-send weights and levels; the batch is dropped and the caller asks again;
 * a sample from a new incarnation (it died and came back between two calls): the same;
 * a sample taken with other weights than expected: re-send the weights, drop the batch.
+
+A worker whose node is lost fails the same way (``RayActorError``) and Ray restarts it on a node that has
+room (``workers.placement``: Ray's ``SPREAD`` strategy by default), so the same re-synchronisation covers
+it. Its batches that were already accepted lived in that node's object store: an accepted batch of a
+worker on another node than the learner's is handed at once to ``keep_batch`` (the run sends it to
+``Learner.prefetch``, which copies it onto the learner's node while the other workers still sample).
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ class _Slot:
     incarnation: str = ""
     pid: int = -1
     hostname: str = ""
+    #: the Ray node the current incarnation runs on (None outside Ray)
+    node_id: str | None = None
     restarts: int = 0
     #: the worker's last known state (``RolloutWorker.get_state`` at the last checkpoint or resume) ...
     state: dict | None = None
@@ -62,16 +70,25 @@ class WorkerPool:
         num_workers, max_restarts, cpus_per_worker: see ``cluster.sections.WorkersConfig``.
         on_change: called with the pool whenever a worker's pid changes (the run writes workers.json).
         backend: ``cluster.backend.RayBackend`` (default) or ``InlineBackend``.
+        spread, resources: Ray's ``SPREAD`` strategy for the workers, and the custom resources each one
+            requests (``workers.placement`` and ``workers.resources``).
+        keep_batch: called with ``(batch_ref, node_id)`` of every accepted sample, ``node_id`` being its
+            worker's node (see the module docstring).
     """
 
     def __init__(self, spec: WorkerSpec, num_workers: int, max_restarts: int, cpus_per_worker: float,
-                 on_change=None, backend=None):
+                 on_change=None, backend=None, spread: bool = False,
+                 resources: dict[str, float] | None = None, keep_batch=None):
         self.backend = backend if backend is not None else RayBackend()
         self.spec = spec
         self.k = spec.num_envs
         self.slots = [_Slot(i, self.backend.start_actor(RolloutWorker, spec, i, max_restarts=max_restarts,
-                                                        num_cpus=cpus_per_worker))
+                                                        num_cpus=cpus_per_worker, resources=resources,
+                                                        spread=spread))
                       for i in range(num_workers)]
+        self._keep_batch = keep_batch
+        #: meta ref -> batch ref of the samples submitted and not fetched yet
+        self._batches: dict[Any, Any] = {}
         self.restarts = 0
         self.weights_ref = None
         self.version_ref: Any = None
@@ -91,14 +108,15 @@ class WorkerPool:
 
     def _adopt(self, slot: _Slot, info: dict) -> None:
         slot.incarnation, slot.pid, slot.hostname = info["incarnation"], info["pid"], info["hostname"]
+        slot.node_id = info.get("node_id")
 
     def _changed(self) -> None:
         if self._on_change is not None:
             self._on_change(self)
 
     def describe(self) -> list[dict]:
-        return [{"index": s.index, "pid": s.pid, "incarnation": s.incarnation, "hostname": s.hostname}
-                for s in self.slots]
+        return [{"index": s.index, "pid": s.pid, "incarnation": s.incarnation, "hostname": s.hostname,
+                 "node_id": s.node_id} for s in self.slots]
 
     # -- broadcast --------------------------------------------------------------------------------
     def set_weights(self, weights_ref, version_ref, indices=None) -> None:
@@ -119,17 +137,22 @@ class WorkerPool:
     # -- sampling ---------------------------------------------------------------------------------
     def submit(self, i: int, num_steps: int):
         """``(batch_ref, meta_ref)`` of ``worker_i.sample(num_steps)``."""
-        return self.slots[i].actor.sample.options(num_returns=SAMPLE_NUM_RETURNS).remote(num_steps)
+        sample = self.slots[i].actor.sample.options(num_returns=SAMPLE_NUM_RETURNS)
+        batch_ref, meta_ref = sample.remote(num_steps)
+        self._batches[meta_ref] = batch_ref
+        return batch_ref, meta_ref
 
     def fetch_meta(self, i: int, meta_ref, expect_version: int | None = None) -> dict | None:
         """The meta of a finished sample, or None when the batch must be dropped (worker restarted).
 
-        A dropped batch means the worker has already been re-synchronised; the caller re-submits.
+        A dropped batch means the worker has already been re-synchronised; the caller re-submits. The batch
+        of an accepted sample goes to ``keep_batch`` before this returns.
 
         Raises:
             LevelRejectedError: the worker's env refused its curriculum level (one line, without the
                 remote traceback Ray puts around it).
         """
+        batch_ref = self._batches.pop(meta_ref, None)
         try:
             meta = self.backend.get(meta_ref)
         except LevelRejectedError as err:
@@ -153,6 +176,8 @@ class WorkerPool:
                         meta["weights_version"], expect_version)
             self.resync(i)
             return None
+        if self._keep_batch is not None and batch_ref is not None:
+            self._keep_batch(batch_ref, slot.node_id)
         return meta
 
     def recover(self, i: int) -> None:
@@ -228,6 +253,7 @@ class WorkerPool:
                             i, part, reason)
 
     def shutdown(self) -> None:
+        self._batches.clear()
         for slot in self.slots:
             with contextlib.suppress(Exception):
                 self.backend.kill(slot.actor)

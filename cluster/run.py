@@ -6,7 +6,14 @@ loops (``cluster.loops``) what they share: counters, curriculum and its per-leve
 TensorBoard, evaluations and videos in a background thread, checkpoints, and the progress bar.
 
 Files in ``run_dir``: TensorBoard event files, ``checkpoints/``, ``videos/`` and ``workers.json``
-(pids of the learner and of every worker incarnation: what an operator, or the fault tests, kill).
+(pid, host and Ray node of the learner and of every worker incarnation: what an operator, or the fault
+tests, kill; rewritten whenever a worker comes back).
+
+Placement: the workers go where ``workers.placement`` says (Ray's ``SPREAD`` by default: over the nodes
+in turn), each with ``workers.cpus_per_worker`` CPUs and ``workers.resources``; the learner goes where its
+resources are (Ray's default strategy, with a GPU when ``train.device`` is ``cuda`` and the cluster has
+one). The run is refused before any actor starts when the nodes cannot hold the workers (a worker that
+fits no node would wait forever).
 """
 
 from __future__ import annotations
@@ -30,14 +37,14 @@ from cluster.actors import Learner
 from cluster.build import make_run_curriculum
 from cluster.checkpoint import save_checkpoint
 from cluster.config import config_to_dict
-from cluster.errors import LearnerDiedError
+from cluster.errors import LearnerDiedError, WorkersLostError
 from cluster.evaluate import eval_scalars, evaluate_levels, record_policy_video
 from cluster.pool import WorkerPool
 from cluster.setup import Counters, RunSetup
 from cluster.tb import TBLogger
 from curricula.stats import LevelStats
 
-__all__ = ["BackgroundJobs", "Run"]
+__all__ = ["BackgroundJobs", "Run", "check_nodes_hold_workers", "workers_that_fit"]
 
 log = logging.getLogger(__name__)
 
@@ -128,13 +135,15 @@ class Run:
         learner_cpus, learner_gpus = self._check_resources()
         self.learner = self.backend.start_actor(Learner, setup.learner_spec, num_cpus=learner_cpus,
                                                 num_gpus=learner_gpus)
-        self.learner_pid = self.learner_get(self.learner.get_pid.remote())
-        self.learner_device = self.learner_get(self.learner.get_device.remote())
+        self.learner_info = self.learner_get(self.learner.info.remote())
+        self.learner_pid, self.learner_device = self.learner_info["pid"], self.learner_info["device"]
         if self.transfer is not None:
             self._apply_transfer()
-        self.pool = WorkerPool(setup.worker_spec, cfg.workers.num_workers, cfg.workers.max_restarts,
-                               cfg.workers.cpus_per_worker, on_change=self._write_workers_file,
-                               backend=self.backend)
+        w = cfg.workers
+        self.pool = WorkerPool(setup.worker_spec, w.num_workers, w.max_restarts, w.cpus_per_worker,
+                               on_change=self._write_workers_file, backend=self.backend,
+                               spread=w.placement == "spread", resources=w.resources,
+                               keep_batch=self._keep_batch)
         if setup.resume_state is not None:
             self._restore(setup.resume_state)
         self.pool.set_levels(self.curriculum.levels())
@@ -171,12 +180,15 @@ class Run:
         """Learner CPU/GPU request; raise before any actor starts when the workers cannot fit."""
         res = self.backend.cluster_resources()
         cpus, gpus = float(res.get("CPU", 0.0)), float(res.get("GPU", 0.0))
-        need = self.cfg.workers.num_workers * self.cfg.workers.cpus_per_worker
+        w = self.cfg.workers
+        need = w.num_workers * w.cpus_per_worker
         if need > cpus + 1e-9:
             raise ValueError(
                 f"workers.num_workers * workers.cpus_per_worker = {need:g} CPUs, but the Ray cluster has "
                 f"{cpus:g}; lower workers.num_workers or workers.cpus_per_worker (fractions are allowed)"
             )
+        check_nodes_hold_workers(self.backend.node_resources(), w.num_workers,
+                                 {"CPU": w.cpus_per_worker, **w.resources})
         # The learner gets a core of its own when there is one left; otherwise it shares (0 CPU request)
         # rather than leaving the run pending forever.
         learner_cpus = 1.0 if cpus - need >= 1.0 else 0.0
@@ -189,7 +201,8 @@ class Run:
         return learner_cpus, learner_gpus
 
     def learner_get(self, ref, timeout: float | None = None):
-        """``get`` on a learner result; a dead learner becomes :class:`LearnerDiedError`."""
+        """``get`` on a learner result; a dead learner becomes :class:`LearnerDiedError`, a batch lost
+        with its node before the learner had it :class:`WorkersLostError` (the driver then checkpoints)."""
         try:
             return self.backend.get(ref, timeout=timeout)
         except self.backend.actor_errors as err:
@@ -199,10 +212,25 @@ class Run:
                 f"{self.counters.total_steps}. Last checkpoint: {where}. Resume with: climb train CONFIG "
                 f"--resume {self.run_dir}"
             ) from None
+        except self.backend.exceptions.ObjectLostError as err:
+            # only when a node died between a batch's arrival and its copy to the learner (_keep_batch)
+            raise WorkersLostError(
+                f"a rollout batch was lost with its node before the learner received it "
+                f"({type(err).__name__}); training stopped at env step {self.counters.total_steps} with a "
+                f"checkpoint. Resume with: climb train CONFIG --resume {self.run_dir}"
+            ) from None
+
+    def _keep_batch(self, batch_ref, node_id: str | None) -> None:
+        """An accepted batch of a worker on another node goes to the learner's node at once
+        (``Learner.prefetch``): it is there when the update asks, and outlives its worker's node."""
+        if node_id is not None and node_id != self.learner_info.get("node_id"):
+            self.learner.prefetch.remote(batch_ref)
 
     def _write_workers_file(self, pool: WorkerPool) -> None:
-        data = {"learner_pid": getattr(self, "learner_pid", None), "restarts": pool.restarts,
-                "workers": pool.describe()}
+        learner = dict(getattr(self, "learner_info", {}))
+        data = {"learner_pid": learner.get("pid"), "learner": learner,
+                "driver_node_id": self.backend.node_id(),
+                "restarts": pool.restarts, "workers": pool.describe()}
         tmp = self.run_dir / ".workers.json.tmp"
         tmp.write_text(json.dumps(data, indent=2))
         os.replace(tmp, self.run_dir / "workers.json")
@@ -382,3 +410,30 @@ class Run:
         with contextlib.suppress(Exception):
             self.tb.close()
         self._stop_actors()
+
+
+def workers_that_fit(nodes: list[dict[str, float]], request: dict[str, float]) -> int:
+    """How many actors that each need ``request`` (``{"CPU": 1.0, "rollout": 1.0}``) the nodes hold in all,
+    with ``nodes`` the total resources of each node (an actor lives on one node)."""
+    fit = 0
+    for node in nodes:
+        fit += min(int(float(node.get(name, 0.0)) / amount + 1e-9) for name, amount in request.items())
+    return fit
+
+
+def check_nodes_hold_workers(nodes: list[dict[str, float]], num_workers: int,
+                             request: dict[str, float]) -> None:
+    """Raise ``ValueError`` unless the nodes hold ``num_workers`` actors that each need ``request``.
+
+    Ray never places an actor that fits no node: without this check such a run would wait forever.
+    """
+    fit = workers_that_fit(nodes, request)
+    if fit >= num_workers:
+        return
+    asked = ", ".join(f"{k}: {v:g}" for k, v in request.items())
+    have = "; ".join(", ".join(f"{k}: {float(n.get(k, 0.0)):g}" for k in request) for n in nodes)
+    raise ValueError(
+        f"workers.num_workers: {num_workers} workers that each need {{{asked}}} (workers.cpus_per_worker, "
+        f"workers.resources), but the Ray cluster's {len(nodes)} node(s) hold only {fit} of them (per node: "
+        f"{have or 'no node'}); lower the request or add nodes"
+    )

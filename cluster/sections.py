@@ -99,7 +99,18 @@ class WorkersConfig:
     """Ray CPU resource reserved per worker actor (fractional values let more workers share a core)."""
     max_restarts: int = 3
     """Ray ``max_restarts`` of each worker actor: a worker process that dies is restarted this many
-    times (then the run fails). -1 means unlimited."""
+    times (then the run fails). -1 means unlimited. A worker whose node is lost is restarted the same
+    way, on a node that has room."""
+    placement: str = "spread"
+    """Where Ray puts the worker actors: ``spread`` (Ray's ``SPREAD`` strategy: over all the nodes that
+    have room, in turn) or ``default`` (Ray's default: the driver's node first, others when it is busy).
+    The learner always goes where its resources are (a GPU node with ``train.device: cuda``)."""
+    resources: dict[str, float] = field(default_factory=dict)
+    """Custom Ray resources each worker actor requests besides its CPUs, e.g. ``{rollout: 1}`` to keep the
+    workers on the nodes started with ``ray start --resources='{"rollout": 8}'``. The run is refused
+    before any actor starts when the cluster's nodes cannot hold ``num_workers`` of them."""
+
+    PLACEMENTS: ClassVar[tuple[str, ...]] = ("spread", "default")
 
     def __post_init__(self) -> None:
         check_range("num_workers", self.num_workers, 1, 1024)
@@ -107,6 +118,12 @@ class WorkersConfig:
         check_range("torch_threads", self.torch_threads, 1, 256)
         check_range("cpus_per_worker", self.cpus_per_worker, 0.0, 256.0, low_open=True)
         check_range("max_restarts", self.max_restarts, -1, None)
+        check_choice("placement", self.placement, self.PLACEMENTS)
+        for name, amount in self.resources.items():
+            if not isinstance(name, str) or not name or name in ("CPU", "GPU", "memory"):
+                raise ValueError(f"resources: {name!r} is not a custom resource name (CPUs come from "
+                                 "cpus_per_worker; the learner alone takes a GPU)")
+            check_range(f"resources.{name}", amount, 0.0, None, low_open=True)
 
     @property
     def num_envs(self) -> int:
