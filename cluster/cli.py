@@ -184,7 +184,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     from cluster.submit import submit_train, wait_for_job
 
     job_id = submit_train(args.config, args.address, overrides=args.set, logdir=args.logdir,
-                          python=args.python)
+                          python=args.python, echo=lambda note: print(f"climb: {note}", file=sys.stderr))
     print(f"climb: submitted job {job_id}")
     print(f"climb: follow it with: ray job logs --follow {job_id} --address {args.address}")
     print(f"climb: stop it with:   ray job stop {job_id} --address {args.address}")
@@ -261,9 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override (repeatable)")
     p.add_argument("--logdir", default=None,
-                   help="run folder parent on the cluster (use persistent storage; default runs/ of the job)")
+                   help="run folder parent on the cluster, on storage it keeps (default: logging.logdir "
+                        "resolved here when the head runs on this machine, else runs/ of the job's temporary "
+                        "working dir, with a warning)")
     p.add_argument("--python", default=None,
-                   help="interpreter of the job entrypoint (default: this python for 127.0.0.1, else climb)")
+                   help="interpreter of the job entrypoint (default: this python when the cluster's head "
+                        "runs on this machine, else the cluster's climb)")
     p.add_argument("--no-wait", action="store_true", help="return after submitting instead of following logs")
     p.set_defaults(func=_cmd_submit)
 

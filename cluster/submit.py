@@ -6,10 +6,17 @@
 points at the cluster, so ``climb train`` joins it instead of starting an embedded Ray.
 
 Which program runs the entrypoint: on a real cluster the image must have this package installed
-(docker/Dockerfile does ``pip install .``), so the entrypoint is the ``climb`` console script. For a
-cluster on this very machine (address host 127.0.0.1 or localhost) the job runs
-``<this python> -m cluster.cli train ...`` instead, because the Ray processes started from a virtual
-environment do not necessarily have its ``bin/`` on their PATH. ``python=`` overrides either choice.
+(docker/Dockerfile installs it), so the entrypoint is the ``climb`` console script. For a cluster whose
+head runs on this very machine the job runs ``<this python> -m cluster.cli train ...`` instead, because
+the Ray processes started from a virtual environment do not necessarily have its ``bin/`` on their
+PATH. "On this machine" is decided from what the cluster reports about its head node (its hostname,
+node IP and session folder, see :func:`head_is_local`), not from the address: ``http://127.0.0.1:8265``
+may be a port-forward to a pod or a container. ``python=`` overrides either choice.
+
+Where the run folder goes: ``--logdir`` when given. Without it, a job on a head on this machine writes
+under ``logging.logdir`` resolved here (``./runs`` of the folder ``climb submit`` runs in); a job on a
+remote head writes under ``runs/`` of its temporary copy of the working dir, which Ray deletes with the
+session, so :func:`submit_train` warns and a real run should pass ``--logdir`` on shared storage.
 
 The plain Ray CLI does the same without this module::
 
@@ -19,15 +26,18 @@ The plain Ray CLI does the same without this module::
 from __future__ import annotations
 
 import asyncio
+import logging
 import shlex
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlparse
 
 from ray.job_submission import JobSubmissionClient
+from ray.util import get_node_ip_address
+from ray.util.state import list_nodes
 
 from cluster.build import check_env
 from cluster.config import load_config
@@ -38,8 +48,12 @@ __all__ = [
     "TERMINAL_STATES",
     "JobResult",
     "build_runtime_env",
+    "cluster_head",
+    "head_is_local",
     "job_excludes",
+    "local_addresses",
     "repo_root",
+    "same_machine",
     "submit_entrypoint",
     "submit_train",
     "train_entrypoint",
@@ -81,9 +95,91 @@ def build_runtime_env(working_dir: str | Path, excludes: Iterable[str] = DEFAULT
     return {"working_dir": str(working_dir), "excludes": list(excludes), "env_vars": variables}
 
 
-def _is_local(address: str) -> bool:
-    host = urlparse(address if "://" in address else f"http://{address}").hostname
-    return host in ("127.0.0.1", "localhost", "::1")
+log = logging.getLogger(__name__)
+
+
+def cluster_head(address: str, timeout: float = 20.0, poll: float = 0.5) -> dict[str, str | None] | None:
+    """What the cluster at ``address`` reports about its head node.
+
+    Returns ``{"hostname", "node_ip", "session_dir"}`` (a value None where this Ray does not report it),
+    or None when no head node is listed within ``timeout`` seconds (a head lists itself a few seconds
+    after its job server answers). Asks the dashboard's node summary (hostname, IP and session folder of
+    every node), else the state API (node IP only).
+
+    Raises:
+        ConnectionError: nothing answers at ``address``.
+    """
+    client = _client(address)
+    deadline = time.monotonic() + timeout
+    while True:
+        head = _head_from_summary(client) or _head_from_state_api(address)
+        if head is not None or time.monotonic() > deadline:
+            return head
+        time.sleep(poll)
+
+
+def _head_from_summary(client) -> dict[str, str | None] | None:
+    try:
+        resp = client._do_request("GET", "/nodes?view=summary")
+        nodes = resp.json()["data"]["summary"] if resp.status_code == 200 else []
+    except Exception:  # another Ray's dashboard without this endpoint, or an answer of another shape
+        return None
+    for node in nodes:
+        raylet = node.get("raylet") or {}
+        if raylet.get("isHeadNode") and raylet.get("state", "ALIVE") == "ALIVE":
+            return {"hostname": node.get("hostname") or raylet.get("nodeManagerHostname"),
+                    "node_ip": node.get("ip") or raylet.get("nodeManagerAddress"),
+                    "session_dir": raylet.get("sessionDir")}
+    return None
+
+
+def _head_from_state_api(address: str) -> dict[str, str | None] | None:
+    try:
+        nodes = list_nodes(address=address, filters=[("is_head_node", "=", True)],
+                           raise_on_missing_output=False)
+    except Exception:
+        return None
+    alive = [n for n in nodes if str(n.state) == "ALIVE"]
+    return {"hostname": None, "node_ip": alive[0].node_ip, "session_dir": None} if alive else None
+
+
+def local_addresses() -> set[str]:
+    """This machine's IP addresses as a Ray node would report them: loopback, the address Ray picks for a
+    node started here (``ray.util.get_node_ip_address``) and those the hostname resolves to."""
+    found = {"127.0.0.1", "::1"}
+    try:
+        found.add(get_node_ip_address())
+    except Exception:  # no route at all: loopback only
+        pass
+    try:
+        found.update(str(info[4][0]) for info in socket.getaddrinfo(socket.gethostname(), None))
+    except OSError:
+        pass
+    return found
+
+
+def same_machine(head: dict[str, str | None], hostname: str | None = None,
+                 addresses: set[str] | None = None) -> bool:
+    """Whether the head node described by ``head`` (see :func:`cluster_head`) runs on this machine.
+
+    Yes when its session folder (if reported) exists on this filesystem and its node IP is one of this
+    machine's addresses or its hostname is this machine's. The session folder
+    (``/tmp/ray/session_<time>_<pid>`` on the head) tells a container or pod apart even when it shares
+    this machine's network and name; without it, both the IP and the hostname (where reported) must match.
+    """
+    hostname = socket.gethostname() if hostname is None else hostname
+    addresses = local_addresses() if addresses is None else addresses
+    ip_ok = head.get("node_ip") in addresses
+    host_ok = head.get("hostname") == hostname
+    if head.get("session_dir"):
+        return Path(str(head["session_dir"])).is_dir() and (ip_ok or host_ok)
+    return ip_ok and (host_ok or head.get("hostname") is None)
+
+
+def head_is_local(address: str, timeout: float = 20.0) -> bool | None:
+    """True/False: the head of the cluster at ``address`` runs (not) on this machine; None: unknown."""
+    head = cluster_head(address, timeout=timeout)
+    return None if head is None else same_machine(head)
 
 
 def train_entrypoint(config: str, overrides: Sequence[str] = (), logdir: str | None = None,
@@ -117,7 +213,8 @@ def submit_entrypoint(address: str, entrypoint: str, working_dir: str | Path | N
 
 def submit_train(config_path: str | Path, address: str, overrides: Sequence[str] = (),
                  logdir: str | None = None, working_dir: str | Path | None = None,
-                 python: str | None = None, submission_id: str | None = None) -> str:
+                 python: str | None = None, submission_id: str | None = None,
+                 echo: Callable[[str], None] | None = None) -> str:
     """Validate the config locally, then submit ``climb train CONFIG`` as a Ray job.
 
     Args:
@@ -125,10 +222,15 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
             the name of a shipped experiment (passed on as it is).
         address: job server, e.g. ``http://HOST:8265``.
         overrides: ``--set`` strings passed on to the job (checked here first).
-        logdir: ``--logdir`` for the job. Without it runs land in ``runs/`` of the job's temporary copy
-            of the working dir: give a path on storage the cluster keeps (a volume) for real runs.
+        logdir: ``--logdir`` for the job. Without it: on a head on this machine, ``logging.logdir``
+            resolved here (an absolute path); on a remote head the job's default, ``runs/`` of its
+            temporary copy of the working dir, with a warning: give a path on storage the cluster keeps
+            (a volume) for real runs.
         working_dir: folder to upload; default :func:`repo_root`.
-        python: interpreter of the entrypoint; default this python for a local address, else ``climb``.
+        python: interpreter of the entrypoint; default this python when the cluster's head runs on this
+            machine (:func:`head_is_local`), else ``climb``.
+        echo: called with one-line notes (where the job runs, where its run folder goes, the warning);
+            default: the module's logger.
 
     Returns:
         The job id (submission id).
@@ -159,13 +261,38 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
             ) from None
     else:  # a shipped experiment's name: the job's climb has the same shipped files
         job_config = str(config_path)
-    if python is None and _is_local(address):
-        python = sys.executable
+    python, logdir = _program_and_logdir(address, cfg.logging.logdir, python, logdir, echo or log.warning)
     entrypoint = train_entrypoint(job_config, overrides, logdir, python)
     return submit_entrypoint(
         address, entrypoint, root, excludes=job_excludes(root, cfg.logging.logdir, logdir),
         metadata={"config": job_config}, submission_id=submission_id,
     )
+
+
+def _program_and_logdir(address: str, configured_logdir: str, python: str | None, logdir: str | None,
+                        echo: Callable[[str], None]) -> tuple[str | None, str | None]:
+    """The entrypoint's interpreter and ``--logdir``, from where the cluster's head runs (asked only when
+    one of them is not given)."""
+    local = head_is_local(address) if python is None or logdir is None else None
+    if python is None:
+        if local:
+            python = sys.executable
+            echo(f"the cluster's head runs on this machine: the job runs {python} -m cluster.cli")
+        elif local is None:
+            echo("could not tell whether the cluster's head runs on this machine (it lists no head node); "
+                 "the job runs `climb` from the head's PATH (pass --python to choose)")
+        else:
+            echo("the cluster's head runs on another machine or in a container: the job runs its `climb`")
+    if logdir is None:
+        configured = Path(configured_logdir).expanduser()
+        if local:
+            logdir = str(configured.resolve())
+            echo(f"run folder parent: {logdir} (logging.logdir on this machine; --logdir to change)")
+        elif not configured.is_absolute():
+            echo(f"warning: no --logdir: the job writes its run folder under {configured_logdir}/ of its "
+                 "temporary copy of the working dir on the head, which Ray deletes with the session; pass "
+                 "--logdir on storage the cluster keeps (e.g. --logdir /runs, the shared volume of docker/)")
+    return python, logdir
 
 
 def job_excludes(root: str | Path, *logdirs: str | None) -> list[str]:

@@ -21,8 +21,12 @@ from cluster.config import ConfigError  # noqa: E402
 from cluster.submit import (  # noqa: E402
     DEFAULT_EXCLUDES,
     build_runtime_env,
+    cluster_head,
+    head_is_local,
     job_excludes,
+    local_addresses,
     repo_root,
+    same_machine,
     submit_entrypoint,
     submit_train,
     train_entrypoint,
@@ -75,6 +79,27 @@ def test_submit_train_checks_the_config_before_any_upload(tmp_path):
         submit_train(TINY, unreachable, overrides=["transfer.checkpoint=runs/src"])
 
 
+def test_whether_the_head_is_on_this_machine_comes_from_what_the_cluster_reports(tmp_path):
+    here, ips = "laptop", {"127.0.0.1", "::1", "192.168.1.20"}
+    session = tmp_path / "session_2026-01-01_00-00-00_000001_42"
+    session.mkdir()
+    # a head on this machine: its session folder is here and its IP (or name) is this machine's
+    assert same_machine({"hostname": here, "node_ip": "192.168.1.20", "session_dir": str(session)}, here, ips)
+    assert same_machine({"hostname": "other", "node_ip": "127.0.0.1", "session_dir": str(session)}, here, ips)
+    # a port-forward to a pod or a published container port: 127.0.0.1 in the address, but the head
+    # reports its own IP, name and session folder
+    pod = {"hostname": "climb-head-x7k2p", "node_ip": "10.244.1.7", "session_dir": str(tmp_path / "gone")}
+    assert not same_machine(pod, here, ips)
+    # a container on the host's network with the host's name: the session folder is not on this disk
+    twin = {"hostname": here, "node_ip": "192.168.1.20", "session_dir": "/nope/session_x"}
+    assert not same_machine(twin, here, ips)
+    # a Ray that reports no session folder: IP and (where reported) hostname must both match
+    assert same_machine({"hostname": None, "node_ip": "192.168.1.20", "session_dir": None}, here, ips)
+    assert not same_machine({"hostname": "other", "node_ip": "192.168.1.20", "session_dir": None}, here, ips)
+    assert not same_machine({"hostname": None, "node_ip": "10.0.0.9", "session_dir": None}, here, ips)
+    assert {"127.0.0.1", "::1"} <= local_addresses()
+
+
 def test_uploads_leave_out_whole_folders_and_other_run_folders(tmp_path):
     from ray._private.runtime_env.packaging import _get_excludes  # the matcher Ray applies to the upload
 
@@ -89,35 +114,97 @@ def test_uploads_leave_out_whole_folders_and_other_run_folders(tmp_path):
         assert not excluded(tmp_path / p), p
 
 
+def _pins() -> dict[str, str]:
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if "==" in line:
+            name, version = line.split("==", 1)
+            pins[name.strip().lower().replace("_", "-")] = version.strip()
+    return pins
+
+
 def test_docker_manifests_are_consistent_and_their_entrypoint_is_valid():
-    """The image cannot be built here (no Docker daemon); check what can be checked without one."""
+    """What can be checked without building the image (docker/smoke.sh builds and runs it)."""
+    import ray
     import yaml
 
-    dockerfile = (REPO / "docker" / "Dockerfile").read_text()
-    ray_version = dockerfile.split("ARG RAY_VERSION=")[1].split()[0]
-    import ray
+    from cluster.config import load_config
 
-    assert ray_version == ray.__version__  # the image runs the Ray the tests run
-    assert "torch==2.13.0" in dockerfile
+    dockerfile = (REPO / "docker" / "Dockerfile").read_text()
+    pins = _pins()
+    assert pins["ray"] == ray.__version__ and "torch" in pins  # the image runs the Ray the tests run
+    # one constraints file for `make install` and the image; torch from a build arg; a numeric user
+    assert "-c $(CONSTRAINTS)" in (REPO / "Makefile").read_text()
+    assert "source=constraints.txt" in dockerfile and dockerfile.count("-c /opt/climb-constraints.txt") >= 3
+    assert "ARG BASE_IMAGE=python:3.11-slim-bookworm" in dockerfile and "FROM ${BASE_IMAGE}" in dockerfile
+    assert "ARG TORCH_INDEX=" in dockerfile and "ARG TORCH_FIND_LINKS=" in dockerfile
+    users = [line.split()[1] for line in dockerfile.splitlines() if line.startswith("USER ")]
+    assert users and all(part.isdigit() for part in users[-1].split(":")), users
+    assert "COPY . " not in dockerfile and "/app" not in dockerfile  # no second copy of the sources
     ignore = (REPO / "docker" / "Dockerfile.dockerignore").read_text().split()
     assert {".venv", ".git", "runs"} <= set(ignore)
 
-    cluster_docs = list(yaml.safe_load_all((REPO / "docker" / "kuberay-raycluster.yaml").read_text()))
-    job = yaml.safe_load((REPO / "docker" / "kuberay-rayjob.yaml").read_text())
+    def docs(name):
+        return [d for d in yaml.safe_load_all((REPO / "docker" / name).read_text()) if d]
+
+    cluster_docs, job_docs = docs("kuberay-raycluster.yaml"), docs("kuberay-rayjob.yaml")
     raycluster = next(d for d in cluster_docs if d["kind"] == "RayCluster")
+    job = next(d for d in job_docs if d["kind"] == "RayJob")
+    # the RayJob file holds what it needs: the PVC (and TensorBoard), the same objects as the cluster file
+    for kind in ("PersistentVolumeClaim", "Deployment", "Service"):
+        same = [d for d in job_docs if d["kind"] == kind] == [d for d in cluster_docs if d["kind"] == kind]
+        assert same, kind
+    claims = {d["metadata"]["name"] for d in job_docs if d["kind"] == "PersistentVolumeClaim"}
+    header = (REPO / "docker" / "kuberay-raycluster.yaml").read_text().split("apiVersion:")[0]
+    assert "KubeRay operator >= v1.5.1" in header and "RAY_AUTH_TOKEN" in header
     for spec in (raycluster["spec"], job["spec"]["rayClusterSpec"]):
-        assert spec["rayVersion"] == ray_version
+        assert spec["rayVersion"] == ray.__version__
+        assert spec["authOptions"] == {"mode": "token"}
         assert spec["headGroupSpec"]["rayStartParams"]["num-cpus"] == "0"
-    # the RayJob's entrypoint is a valid `climb train` command line with a valid config
+        for group in [spec["headGroupSpec"], *spec["workerGroupSpecs"]]:
+            pod = group["template"]["spec"]
+            assert pod["securityContext"]["runAsNonRoot"] is True
+            assert pod["securityContext"]["runAsUser"] == 1000 and pod["securityContext"]["fsGroup"] == 1000
+            mounts = {m["mountPath"]: m["name"] for m in pod["containers"][0]["volumeMounts"]}
+            volumes = {v["name"]: v for v in pod["volumes"]}
+            assert volumes[mounts["/runs"]]["persistentVolumeClaim"]["claimName"] in claims  # workers too
+    gpu = next(g for g in raycluster["spec"]["workerGroupSpecs"] if g["groupName"] == "gpu")
+    assert gpu["template"]["spec"]["tolerations"] and gpu["template"]["spec"]["nodeSelector"]
+    assert gpu["template"]["spec"]["containers"][0]["resources"]["limits"]["nvidia.com/gpu"] == "1"
+    assert 0 < job["spec"]["ttlSecondsAfterFinished"] <= 120 and job["spec"]["shutdownAfterJobFinishes"]
+    tensorboard = next(d for d in cluster_docs if d["kind"] == "Deployment")["spec"]["template"]["spec"]
+    command = tensorboard["containers"][0]["command"]
+    assert command[0] == "tensorboard" and "--logdir=/runs" in command and "--port=6006" in command
+    service = next(d for d in cluster_docs if d["kind"] == "Service")
+    assert service["spec"]["ports"][0]["targetPort"] == 6006
+    # the RayJob's entrypoint is a valid `climb train` command line with a config the image ships
     argv = shlex.split(job["spec"]["entrypoint"])
     assert argv[:2] == ["climb", "train"]
     args = cli.build_parser().parse_args(argv[1:])
-    from cluster.config import load_config
-
-    cfg = load_config(REPO / args.config, args.set)
+    assert not Path(args.config).suffix  # a shipped name: the image has no configs/ folder
+    cfg = load_config(args.config, args.set)
     cpus = sum(int(g["template"]["spec"]["containers"][0]["resources"]["limits"]["cpu"]) * g["replicas"]
                for g in job["spec"]["rayClusterSpec"]["workerGroupSpecs"])
     assert cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1 <= cpus
+
+
+def test_compose_file_wires_head_workers_tensorboard_and_the_token():
+    import yaml
+
+    compose = yaml.safe_load((REPO / "docker" / "compose.yaml").read_text())
+    services = compose["services"]
+    assert set(services) == {"ray-head", "ray-worker", "tensorboard"}
+    head, worker, board = services["ray-head"], services["ray-worker"], services["tensorboard"]
+    assert head["ports"] == ["127.0.0.1:${CLIMB_DASHBOARD_PORT:-8265}:8265"]
+    assert board["ports"] == ["127.0.0.1:${CLIMB_TENSORBOARD_PORT:-6006}:6006"]
+    assert head["command"][:3] == ["ray", "start", "--head"] and "--num-cpus=0" in head["command"]
+    assert "--address=ray-head:6379" in worker["command"]
+    for node in (head, worker):
+        assert node["environment"]["RAY_AUTH_TOKEN"] == "${RAY_AUTH_TOKEN:-}"
+        assert {"${CLIMB_RUNS:-runs}:/runs", "ray-auth:/home/ray/.ray"} <= set(node["volumes"])
+    assert board["volumes"] == ["${CLIMB_RUNS:-runs}:/runs:ro"] and "--logdir=/runs" in board["command"]
+    assert head["build"]["dockerfile"] == "docker/Dockerfile"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -232,21 +319,78 @@ def test_job_runs_in_the_uploaded_working_dir_and_succeeds(head):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_the_cluster_reports_its_head_on_this_machine(head):
+    reported = cluster_head(head.address)
+    assert reported is not None and reported["hostname"] == socket.gethostname()
+    assert Path(reported["session_dir"]).parent == head.temp_dir  # the session folder of this very head
+    assert reported["node_ip"] in local_addresses()
+    assert head_is_local(head.address) is True
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_a_local_address_of_a_remote_head_gets_the_clusters_climb_and_a_logdir_warning(head, monkeypatch,
+                                                                                      capsys):
+    """`--address http://127.0.0.1:PORT` through a port-forward: the cluster, not the address, says remote."""
+    from ray.job_submission import JobSubmissionClient
+
+    import cluster.submit as submit_mod
+
+    pod = {"hostname": "climb-head-x7k2p", "node_ip": "10.244.1.7",
+           "session_dir": "/tmp/ray/session_2026-01-01_00-00-00_000001_7"}
+    monkeypatch.setattr(submit_mod, "cluster_head", lambda address, timeout=20.0: pod)
+    assert head.address.startswith("http://127.0.0.1:")
+    code = cli.main(["submit", str(TINY), "--address", head.address, "--no-wait"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err[-3000:]
+    job_line = next(line for line in captured.out.splitlines() if line.startswith("climb: submitted job "))
+    job_id = job_line.split()[-1]
+    client = JobSubmissionClient(head.address)
+    try:
+        entrypoint = client.get_job_info(job_id).entrypoint
+    finally:
+        client.stop_job(job_id)
+        wait_for_job(head.address, job_id, timeout=60)
+    assert shlex.split(entrypoint) == ["climb", "train", TINY.relative_to(REPO).as_posix()]
+    assert "runs on another machine or in a container: the job runs its `climb`" in captured.err
+    assert "warning: no --logdir: the job writes its run folder under runs/ of its temporary" in captured.err
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
-def test_climb_submit_trains_on_the_cluster(head, tmp_path, capsys):
+def test_climb_submit_trains_on_the_cluster_into_runs_of_the_submitting_folder(head, tmp_path, monkeypatch,
+                                                                               capsys):
     from cluster.checkpoint import latest_checkpoint, load_checkpoint
     from cluster.tb import read_scalars
 
-    logdir = tmp_path / "runs"
-    code = cli.main(["submit", str(TINY), "--address", head.address, "--logdir", str(logdir),
+    monkeypatch.chdir(tmp_path)  # no --logdir: logging.logdir (runs) resolved here, not in Ray's session
+    code = cli.main(["submit", str(TINY), "--address", head.address,
                      "--set", "logging.run_name=submitted", "--set", "train.total_steps=128"])
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert code == 0, out[-3000:]
     job_line = next(line for line in out.splitlines() if line.startswith("climb: submitted job "))
     job_id = job_line.split()[-1]
     assert f"ray job logs --follow {job_id} --address {head.address}" in out
     assert f"climb: job {job_id} finished: SUCCEEDED" in out
-    run = logdir / "submitted"
+    assert f"the job runs {sys.executable} -m cluster.cli" in captured.err
+    assert f"run folder parent: {tmp_path / 'runs'}" in captured.err
+    run = tmp_path / "runs" / "submitted"
     assert load_checkpoint(latest_checkpoint(run))["counters"]["total_steps"] == 128
     assert [s for s, _ in read_scalars(run)["charts/episodic_return"]] == [128]
+
+
+def test_an_explicit_logdir_and_python_skip_asking_the_cluster(monkeypatch):
+    import cluster.submit as submit_mod
+
+    def no_probe(*args, **kwargs):
+        raise AssertionError("the cluster was asked although --python and --logdir were given")
+
+    sent = {}
+    monkeypatch.setattr(submit_mod, "cluster_head", no_probe)
+    monkeypatch.setattr(submit_mod, "submit_entrypoint", lambda address, entrypoint, *a, **k: sent.update(
+        entrypoint=entrypoint) or "job-1")
+    assert submit_train(TINY, "http://127.0.0.1:9", logdir="/runs", python="/opt/climb/bin/python") == "job-1"
+    assert shlex.split(sent["entrypoint"])[-2:] == ["--logdir", "/runs"]
