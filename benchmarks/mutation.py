@@ -151,6 +151,7 @@ def report(results: list[dict], argv: list[str], max_children: int) -> str:
             f"{counts.get('survived', 0)} | {counts.get('timeout', 0)} | {counts.get('no tests', 0)} | "
             f"{score:.1%} | {r['seconds'] / 60:.1f} |"
         )
+    table_end = len(lines)
     lines += ["", "## Surviving mutants", ""]
     unjudged = 0
     for r in results:
@@ -162,7 +163,7 @@ def report(results: list[dict], argv: list[str], max_children: int) -> str:
             unjudged += verdict is None
             lines += [f"- `{mutant}`: {verdict or '**no verdict yet**'}", "", "```diff", *_diff_body(diff),
                       "```", ""]
-    lines.insert(12, f"Survivors without a verdict: {unjudged}.\n")
+    lines.insert(table_end, f"\nSurvivors without a verdict: {unjudged}.")
     return "\n".join(lines) + "\n"
 
 
