@@ -104,6 +104,11 @@ class TRPOConfig:
     cg_residual_tol: float = 1e-10
     """CG stops early when the squared residual norm falls below this, in [0, 1]."""
 
+    fisher_subsample: int = 1
+    """Fisher-vector products (step 4's conjugate gradient) use every k-th sample of the batch; the
+    surrogate gradient and the line search always use all of it. OpenAI baselines' TRPO uses 5
+    (sb3-contrib's ``sub_sampling_factor`` subsamples the whole policy step instead). In [1, 1000]."""
+
     line_search_steps: int = 10
     """Maximum backtracking steps (step fractions 1, b, b^2, ...), in [1, 50]."""
 
@@ -135,6 +140,11 @@ class TRPOConfig:
     value_minibatch_size: int = 128
     """Minibatch size of the value fit, in [1, 1e7]."""
 
+    value_holdout: float = 0.0
+    """Fraction of the batch held out of the value fit: after every epoch the held-out MSE is measured,
+    and the fit stops at the first epoch that does not lower it, keeping the best epoch's weights
+    (``value_epochs`` becomes a maximum). 0 disables it (all epochs on the whole batch). In [0, 0.5]."""
+
     value_max_grad_norm: float = 0.0
     """Clip the value gradient's global norm to this; 0 disables clipping. In [0, 1e6]."""
 
@@ -147,6 +157,7 @@ class TRPOConfig:
         check_range("damping", self.damping, 0.0, 10.0)
         check_int("cg_iters", self.cg_iters, 1, 100)
         check_range("cg_residual_tol", self.cg_residual_tol, 0.0, 1.0)
+        check_int("fisher_subsample", self.fisher_subsample, 1, 1000)
         check_int("line_search_steps", self.line_search_steps, 1, 50)
         check_range(
             "line_search_backtrack",
@@ -161,6 +172,7 @@ class TRPOConfig:
         check_range("value_lr", self.value_lr, 0.0, 1.0, low_open=True)
         check_int("value_epochs", self.value_epochs, 1, 1000)
         check_int("value_minibatch_size", self.value_minibatch_size, 1, 10_000_000)
+        check_range("value_holdout", self.value_holdout, 0.0, 0.5)
         check_range("value_max_grad_norm", self.value_max_grad_norm, 0.0, 1e6)
         for name in ("normalize_advantages", "normalize_observations", "normalize_values"):
             check_bool(name, getattr(self, name))

@@ -4,8 +4,9 @@
   (Schulman et al. 2016, arXiv:1506.02438, eq. 16).
 * :func:`conjugate_gradient` - solve ``A x = b`` for symmetric positive-definite ``A`` given only
   ``v -> A v`` (Hestenes & Stiefel 1952; TRPO appendix C).
-* :func:`fisher_vector_product` - ``(F + damping I) v`` with F the Hessian of the mean KL
-  (Schulman et al. 2015, appendix C.1: "analytically compute the Fisher-vector product").
+* :func:`gauss_newton_product` - ``(J^T H J + damping I) v``, TRPO's Fisher-vector product in
+  its Gauss-Newton form (Schulman et al. 2015, appendix C.1: "analytically compute the
+  Fisher-vector product").
 * :func:`backtracking_line_search` - TRPO's line search on the surrogate with the KL constraint.
 * :func:`polyak_update` - target networks ``theta' <- tau theta + (1 - tau) theta'`` (Lillicrap
   et al. 2016).
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 
+import numpy as np
 import torch
 
 
@@ -56,12 +58,17 @@ def gae(
         )
     not_term = 1.0 - terminated.to(values.dtype)
     not_done = 1.0 - torch.logical_or(terminated.bool(), truncated.bool()).to(values.dtype)
-    deltas = rewards + gamma * not_term * next_values - values
-    adv = torch.zeros_like(values)
-    running = torch.zeros_like(values[0])
-    for t in range(values.shape[0] - 1, -1, -1):
-        running = deltas[t] + gamma * lam * not_done[t] * running
-        adv[t] = running
+    deltas = rewards.to(values.dtype) + gamma * not_term * next_values - values
+    # The backward recursion runs over T rows of N values: in NumPy each row costs about a
+    # microsecond, a torch op several (2048 rows: ~5 ms against ~30 ms), on any device.
+    deltas_np = deltas.detach().cpu().numpy()
+    decay = (gamma * lam * not_done).detach().cpu().numpy()
+    adv_np = np.zeros_like(deltas_np)
+    running = np.zeros_like(deltas_np[0])
+    for t in range(deltas_np.shape[0] - 1, -1, -1):
+        running = deltas_np[t] + decay[t] * running
+        adv_np[t] = running
+    adv = torch.as_tensor(adv_np, device=values.device)
     return adv, adv + values
 
 
@@ -131,23 +138,55 @@ def flat_grad(
     )
 
 
-def fisher_vector_product(
-    grad_kl: torch.Tensor, params: Sequence[torch.Tensor], v: torch.Tensor, damping: float
-) -> torch.Tensor:
-    """``(H + damping I) v`` where H is the Hessian of the mean KL at the current parameters.
+def gauss_newton_product(
+    outputs: Sequence[torch.Tensor],
+    curvatures: Sequence[torch.Tensor],
+    params: Sequence[torch.Tensor],
+    damping: float,
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``v -> (J^T H J + damping I) v``: J the Jacobian of ``outputs`` w.r.t. ``params``, H diagonal.
 
-    At the old parameters the KL's Hessian equals the Fisher information matrix of the policy
-    (its gradient is zero there), so this is the Fisher-vector product of TRPO (Schulman et al.
-    2015, appendix C.1) computed by double backprop: ``H v = d/dtheta (grad_kl . v)``.
+    For a loss that depends on the parameters only through network outputs y, the Hessian is
+    ``J^T (d2 loss / dy2) J`` plus a term weighted by ``d loss / dy``. TRPO's mean KL has zero
+    gradient in y at the old parameters, so there its Hessian, the Fisher information matrix, is
+    exactly ``J^T H J`` with H the KL's curvature in the outputs (for a diagonal Gaussian: 1/var for
+    the mean, 2 for the log-std, divided by the batch size). Schulman et al. 2015, appendix C.1
+    ("analytically compute the Fisher-vector product"); Martens 2010 for the Gauss-Newton form.
+
+    Built once per policy step: one backward pass with ``create_graph`` makes ``J^T u`` a function
+    of probe tensors u; each product then costs two backward passes and no forward pass (``J v``
+    as the gradient of ``(J^T u) . v`` in u, then ``J^T (H J v)``), instead of the double backward
+    through the KL's gradient.
 
     Args:
-        grad_kl: (P,) gradient of the mean KL w.r.t. ``params``, built with ``create_graph=True``.
-        params: the P parameters (same order as ``grad_kl``).
-        v: (P,) vector.
+        outputs: network outputs y_k (any shapes) that depend on ``params``; outputs that do not
+            require grad (e.g. a frozen log-std) are skipped with their curvature.
+        curvatures: H_k, broadcastable to ``outputs[k]``.
+        params: the P parameters (the order of the flat vectors).
         damping: Tikhonov damping added to the diagonal.
     """
-    hv = flat_grad(torch.dot(grad_kl, v.detach()), params, retain_graph=True)
-    return hv + damping * v
+    pairs = [(y, h) for y, h in zip(outputs, curvatures, strict=True) if y.requires_grad]
+    params = list(params)
+    sizes = [p.numel() for p in params]
+    probes = [torch.zeros_like(y, requires_grad=True) for y, _ in pairs]
+    ys = [y for y, _ in pairs]
+    jt_probe = torch.autograd.grad(ys, params, probes, create_graph=True, allow_unused=True)
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        v = v.detach()
+        dot = sum((g * part.view_as(g)).sum()
+                  for g, part in zip(jt_probe, torch.split(v, sizes), strict=True) if g is not None)
+        if not torch.is_tensor(dot):  # no parameter reaches any output
+            return damping * v
+        jv = torch.autograd.grad(dot, probes, retain_graph=True, allow_unused=True)
+        weighted = [h * (torch.zeros_like(y) if j is None else j)
+                    for (y, h), j in zip(pairs, jv, strict=True)]
+        hv = torch.autograd.grad(ys, params, weighted, retain_graph=True, allow_unused=True)
+        flat = torch.cat([(torch.zeros_like(p) if g is None else g).reshape(-1)
+                          for g, p in zip(hv, params, strict=True)])
+        return flat + damping * v
+
+    return product
 
 
 def backtracking_line_search(

@@ -15,12 +15,13 @@ One :meth:`TRPO.update` on a (T, N) batch collected with the current weights:
 3. Surrogate ``L(theta) = mean(pi_theta(a|s) / pi_old(a|s) * A)`` and its gradient g, where
    ``a`` is the Gaussian's unclipped sample (``raw_actions``) when the batch carries it.
 4. ``x ~= F^-1 g`` by conjugate gradient with the Fisher-vector product of the mean-KL Hessian
-   plus damping (double backprop).
+   plus damping, in its Gauss-Newton form, on every ``fisher_subsample``-th sample.
 5. Full step ``sqrt(2 delta / x^T F x) * x`` (the largest step whose quadratic KL model equals
    ``max_kl``), then backtracking line search accepting the first fraction whose exact mean KL is
    <= ``max_kl`` *and* whose surrogate improves; otherwise the policy is left unchanged.
 6. Value network fitted by minibatch Adam on the returns (standardized by a running return
-   normalizer when ``normalize_values``).
+   normalizer when ``normalize_values``), for ``value_epochs`` passes, or with ``value_holdout``
+   until the loss on a held-out part of the batch stops falling (the best epoch's weights kept).
 7. Observation statistics updated with this batch's raw observations (for the next broadcast).
 
 Deferred value fit (``update(batch, defer=True)``): step 6 is stored instead of run, and
@@ -41,7 +42,7 @@ from __future__ import annotations
 import copy
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -54,10 +55,10 @@ from algos.maths import (
     backtracking_line_search,
     conjugate_gradient,
     explained_variance,
-    fisher_vector_product,
     flat_grad,
     flat_params,
     gae,
+    gauss_newton_product,
     set_flat_params,
 )
 from algos.networks import (
@@ -289,12 +290,12 @@ class TRPO:
         return metrics
 
     def finish_update(self) -> dict[str, float]:
-        """Run a deferred value fit (step 6); ``{"value_loss": ...}``, or ``{}`` when none is pending."""
+        """Run a deferred value fit (step 6): its metrics (``value_loss``, ...); ``{}`` if none pends."""
         if self._pending_value_fit is None:
             return {}
         obs, returns = self._pending_value_fit
         self._pending_value_fit = None
-        return {"value_loss": self._fit_value(obs, returns)}
+        return self._fit_value(obs, returns)
 
     def _check_batch(self, batch: TransitionBatch) -> None:
         """Refuse a batch of other sizes, or one whose actions did not come from the policy."""
@@ -372,12 +373,8 @@ class TRPO:
         surr0 = surrogate(self.pi, obs, acts, adv, old)
         g = flat_grad(surr0, params)
         out = {"grad_norm": float(g.norm())}
-        # -- 4. conjugate gradient on the Fisher-vector product
-        grad_kl = flat_grad(mean_kl(self.pi, obs, old), params, create_graph=True)
-
-        def fvp(v: torch.Tensor) -> torch.Tensor:
-            return fisher_vector_product(grad_kl, params, v, cfg.damping)
-
+        # -- 4. conjugate gradient on the Fisher-vector product (every k-th sample)
+        fvp = self._fisher_product(params, obs, old)
         x = conjugate_gradient(fvp, g, cfg.cg_iters, cfg.cg_residual_tol)
         xhx = float(torch.dot(x, fvp(x)))
         if not (math.isfinite(xhx) and xhx > 0 and float(g.norm()) > 0):
@@ -387,6 +384,22 @@ class TRPO:
         out["expected_improvement"] = float(torch.dot(g, full_step))
         out.update(self._line_search(params, obs, acts, adv, old, full_step, float(surr0.detach())))
         return out
+
+    def _fisher_product(self, params: list[nn.Parameter], obs: torch.Tensor, old: OldPolicy,
+                        ) -> Callable[[torch.Tensor], torch.Tensor]:
+        """Step 4's ``v -> (F + damping I) v``, F the Hessian of the mean KL at the old parameters,
+        on every ``fisher_subsample``-th sample (OpenAI baselines' trpo_mpi uses every 5th).
+
+        In the Gauss-Newton form (:func:`algos.maths.gauss_newton_product`): the KL of a diagonal
+        Gaussian has curvature 1/var_old in the mean and 2 in the log-std (per sample; the batch
+        mean divides by n), and zero gradient at the old parameters, so this is the exact Hessian
+        that the double backward through ``grad KL`` gives, at about half the cost."""
+        k = self.config.fisher_subsample
+        obs_f, old_log_std = (obs, old.log_std) if k == 1 else (obs[::k], old.log_std[::k])
+        n = obs_f.shape[0]
+        mean, log_std = self.pi(obs_f)
+        curvatures = (torch.exp(-2.0 * old_log_std) / n, torch.full_like(old_log_std, 2.0 / n))
+        return gauss_newton_product((mean, log_std), curvatures, params, self.config.damping)
 
     def _line_search(self, params: list[nn.Parameter], obs: torch.Tensor, acts: torch.Tensor,
                      adv: torch.Tensor, old: OldPolicy, full_step: torch.Tensor, surr0: float,
@@ -412,23 +425,35 @@ class TRPO:
         return {"kl": kl, "surrogate_gain": surr - surr0, "linesearch_steps": float(steps),
                 "step_accepted": float(ok)}
 
-    def _fit_value(self, obs: torch.Tensor, returns: torch.Tensor) -> float:
-        """Step 6: minibatch Adam on (standardized) returns; the last epoch's mean loss."""
+    def _fit_value(self, obs: torch.Tensor, returns: torch.Tensor) -> dict[str, float]:
+        """Step 6: minibatch Adam on (standardized) returns. ``value_loss``: the last epoch's mean
+        minibatch loss; with ``value_holdout`` also ``value_holdout_loss`` (the held-out MSE of the
+        weights kept) and ``value_epochs`` (epochs run before the held-out loss stopped falling)."""
         cfg = self.config
         if self.vf_opt is None:
-            return float("nan")
+            return {"value_loss": float("nan")}
         if self.ret_norm is not None:
             self.ret_norm.update(returns.cpu().numpy())
             targets = (returns - float(self.ret_norm.mean)) / float(self.ret_norm.std)
         else:
             targets = returns
         b = obs.shape[0]
-        mb = min(cfg.value_minibatch_size, b)
+        held = int(cfg.value_holdout * b)
+        if held:
+            split = torch.as_tensor(self.rng.permutation(b), device=self.device)
+            held_idx, train_idx = split[:held], split[held:]
+        else:
+            held_idx, train_idx = None, None
+        n = b - held
+        mb = min(cfg.value_minibatch_size, n)
         params = transfer.trainable_parameters(self.vf)
-        losses = []
+        losses: list[float] = []
+        best, best_state, epochs = math.inf, None, 0
         for _ in range(cfg.value_epochs):
-            perm = torch.as_tensor(self.rng.permutation(b), device=self.device)
-            for start in range(0, b, mb):
+            perm = torch.as_tensor(self.rng.permutation(n), device=self.device)
+            if train_idx is not None:
+                perm = train_idx[perm]
+            for start in range(0, n, mb):
                 idx = perm[start : start + mb]
                 loss = (self.vf(obs[idx]) - targets[idx]).pow(2).mean()
                 self.vf_opt.zero_grad(set_to_none=True)
@@ -437,7 +462,22 @@ class TRPO:
                     nn.utils.clip_grad_norm_(params, cfg.value_max_grad_norm)
                 self.vf_opt.step()
                 losses.append(float(loss.detach()))
-        return float(np.mean(losses[-max(1, math.ceil(b / mb)) :]))  # last epoch's mean loss
+            epochs += 1
+            if held_idx is None:
+                continue
+            with torch.no_grad():
+                held_loss = float((self.vf(obs[held_idx]) - targets[held_idx]).pow(2).mean())
+            if not held_loss < best:  # early stop: back to the weights of the best epoch
+                if best_state is not None:
+                    self.vf.load_state_dict(best_state)
+                break
+            best = held_loss
+            best_state = {k: v.detach().clone() for k, v in self.vf.state_dict().items()}
+        out = {"value_loss": float(np.mean(losses[-max(1, math.ceil(n / mb)) :]))}  # last epoch's mean loss
+        if held_idx is not None:
+            out.update(value_holdout_loss=best if best_state is not None else held_loss,
+                       value_epochs=float(epochs))
+        return out
 
     # ------------------------------------------------------------------------------------------
     # transfer

@@ -28,6 +28,7 @@ parallel invocations (``--seed-start 1 --seeds 2 --impl ours``) and ``--summariz
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import json
 import os
@@ -89,7 +90,11 @@ def run_ours(args, seed: int) -> dict:
         value_lr=1e-3,
         value_epochs=args.critic_epochs,
         value_minibatch_size=128,
+        # the settings sb3-contrib has too (its sub_sampling_factor=1); --ours-set changes them
+        fisher_subsample=1,
+        value_holdout=0.0,
     )
+    cfg = dataclasses.replace(cfg, **ours_overrides(args))
     env = gym.make(ENV_ID)
     algo = TRPO(
         env.observation_space.shape[0],
@@ -117,7 +122,25 @@ def run_ours(args, seed: int) -> dict:
                 f"ours seed={seed} steps={col.total_steps} eval={ret:.1f} train_time={train_time:.0f}s",
                 flush=True,
             )
-    return {"impl": "ours", "seed": seed, "curve": curve}
+    return {"impl": ours_label(args), "seed": seed, "curve": curve}
+
+
+def ours_overrides(args) -> dict:
+    """``--ours-set KEY=VALUE`` as TRPOConfig fields (values parsed as the field's type)."""
+    out = {}
+    defaults = TRPOConfig()
+    for item in args.ours_set:
+        key, _, value = item.partition("=")
+        if not hasattr(defaults, key) or not value:
+            raise SystemExit(f"--ours-set {item!r}: expected FIELD=VALUE with a TRPOConfig field")
+        out[key] = type(getattr(defaults, key))(value)
+    return out
+
+
+def ours_label(args) -> str:
+    """"ours", or "ours[field=value,...]" for a variant (its runs are cached and reported apart)."""
+    over = ours_overrides(args)
+    return "ours" + (f"[{','.join(f'{k}={v}' for k, v in over.items())}]" if over else "")
 
 
 def run_sb3(args, seed: int) -> dict:
@@ -280,11 +303,13 @@ def summarize(results: list[dict], args) -> str:
             f"{np.mean(last3s):.1f} ± {np.std(last3s):.1f} | {np.mean(bests):.1f} | "
             f"**{np.mean(times):.0f}** | {'n/a' if mean_cpu is None else f'{mean_cpu:.0f}'} |"
         )
-    if "ours" in stats and "sb3-contrib" in stats:
-        o, s = stats["ours"], stats["sb3-contrib"]
+    for ours in [k for k in stats if k.startswith("ours")]:
+        if "sb3-contrib" not in stats:
+            break
+        o, s = stats[ours], stats["sb3-contrib"]
         lines += [
             "",
-            f"## Ratios (ours / sb3-contrib; means over {o[3]} and {s[3]} seeds, same machine, "
+            f"## Ratios ({ours} / sb3-contrib; means over {o[3]} and {s[3]} seeds, same machine, "
             "interleaved runs)",
             "",
             f"- final eval return: {o[0]:.1f} / {s[0]:.1f} = **{o[0] / s[0]:.2f}**",
@@ -297,9 +322,9 @@ def summarize(results: list[dict], args) -> str:
                 f"- training CPU time (this process; insensitive to other jobs' load): {o[4]:.0f} s / "
                 f"{s[4]:.0f} s = **{o[4] / s[4]:.2f}** (speed-up x{s[4] / o[4]:.2f})"
             )
-        common = sorted({r["seed"] for r in by_impl["ours"]} & {r["seed"] for r in by_impl["sb3-contrib"]})
+        common = sorted({r["seed"] for r in by_impl[ours]} & {r["seed"] for r in by_impl["sb3-contrib"]})
         for seed in common:
-            ro = next(r for r in by_impl["ours"] if r["seed"] == seed)
+            ro = next(r for r in by_impl[ours] if r["seed"] == seed)
             rsb = next(r for r in by_impl["sb3-contrib"] if r["seed"] == seed)
             lines.append(
                 f"- seed {seed} alone: final {ro['curve'][-1][1]:.1f} vs {rsb['curve'][-1][1]:.1f}, "
@@ -367,7 +392,9 @@ def settings_key(args) -> str:
 
 
 def run_path(args, impl: str, seed: int) -> Path:
-    return args.out.parent / "trpo_hopper_runs" / f"{impl}_seed{seed}_{settings_key(args)}.json"
+    name = ours_label(args) if impl == "ours" else impl
+    name = name.replace("[", "-").replace("]", "").replace(",", "-").replace("=", "")
+    return args.out.parent / "trpo_hopper_runs" / f"{name}_seed{seed}_{settings_key(args)}.json"
 
 
 def load_runs(args) -> list[dict]:
@@ -375,7 +402,7 @@ def load_runs(args) -> list[dict]:
     runs = []
     for f in sorted((args.out.parent / "trpo_hopper_runs").glob(f"*_{settings_key(args)}.json")):
         runs.append(json.loads(f.read_text()))
-    return sorted(runs, key=lambda r: (r["impl"] != "ours", r["seed"]))
+    return sorted(runs, key=lambda r: (not r["impl"].startswith("ours"), r["impl"], r["seed"]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -390,6 +417,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--impl", choices=("both", "ours", "sb3"), default="both")
     p.add_argument("--sb3-norm-reward", type=int, default=1, help="1: VecNormalize also normalizes rewards")
+    p.add_argument("--ours-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a TRPOConfig field of ours that differs from the matched settings (repeatable), "
+                        "e.g. fisher_subsample=5; such runs are reported as their own implementation")
     p.add_argument("--force", action="store_true", help="rerun runs whose cached result exists")
     p.add_argument("--summarize-only", action="store_true", help="only rebuild the report from cached runs")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "trpo_hopper.md")

@@ -11,10 +11,10 @@ from algos.maths import (
     backtracking_line_search,
     conjugate_gradient,
     explained_variance,
-    fisher_vector_product,
     flat_grad,
     flat_params,
     gae,
+    gauss_newton_product,
     polyak_update,
     set_flat_params,
 )
@@ -46,8 +46,15 @@ def test_conjugate_gradient_few_iterations_reduces_residual():
     assert res[2] < 1e-3 * torch.linalg.norm(b)
 
 
-def test_fisher_vector_product_matches_explicit_fisher():
-    """Tiny Gaussian policy: Hessian-of-mean-KL products equal E[grad log p grad log p^T] v."""
+def _hessian_vector_product(kl: torch.Tensor, params: list, v: torch.Tensor) -> torch.Tensor:
+    """The textbook route: d/dtheta (grad KL . v) by double backprop."""
+    grad_kl = flat_grad(kl, params, create_graph=True)
+    return flat_grad(torch.dot(grad_kl, v), params, retain_graph=True)
+
+
+def test_gauss_newton_product_equals_explicit_fisher_and_kl_hessian():
+    """Tiny Gaussian policy: the Gauss-Newton product equals E[J^T M J] v built row by row, and the
+    double-backprop Hessian of the mean KL at the old parameters (the form TRPO used before)."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(0)
         net = MLP(2, 2, (3,), "tanh").double()
@@ -56,34 +63,54 @@ def test_fisher_vector_product_matches_explicit_fisher():
     obs = torch.randn(5, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
     with torch.no_grad():
         mean0 = net(obs)
-    # Hessian of mean KL at the old parameters == Fisher of the Gaussian (per state, averaged).
-    mean = net(obs)
-    kl = gaussian_kl(mean0, log_std.detach().expand_as(mean0), mean, log_std.expand_as(mean)).mean()
-    grad_kl = flat_grad(kl, params, create_graph=True)
+    s2 = torch.exp(2 * log_std.detach())
+    mean, ls = net(obs), log_std.expand(5, 2)
+    gn = gauss_newton_product((mean, ls), (1.0 / s2 / 5, torch.full((5, 2), 2.0 / 5, dtype=torch.float64)),
+                              params, 0.0)
+    kl = gaussian_kl(mean0, log_std.detach().expand_as(mean0), net(obs), log_std.expand_as(mean0)).mean()
     p = sum(q.numel() for q in params)
     # Explicit Fisher per state: J^T diag(1/s^2, 1/s^2, 2, 2) J with J the Jacobian of (mean, log_std).
     fisher = torch.zeros(p, p, dtype=torch.float64)
     for i in range(obs.shape[0]):
         outs = torch.cat([net(obs[i : i + 1])[0], log_std])
-        rows = [flat_grad(outs[j], params, retain_graph=True) for j in range(4)]
-        jac = torch.stack(rows)  # (4, P)
-        s2 = torch.exp(2 * log_std.detach())
+        jac = torch.stack([flat_grad(outs[j], params, retain_graph=True) for j in range(4)])  # (4, P)
         m = torch.diag(torch.cat([1.0 / s2, torch.full((2,), 2.0, dtype=torch.float64)]))
         fisher += jac.T @ m @ jac
     fisher /= obs.shape[0]
     gen = torch.Generator().manual_seed(3)
     for damping in (0.0, 0.1):
         v = torch.randn(p, generator=gen, dtype=torch.float64)
-        fvp = fisher_vector_product(grad_kl, params, v, damping)
-        assert torch.allclose(fvp, fisher @ v + damping * v, rtol=1e-7, atol=1e-9)
+        got = gn(v) + damping * v
+        assert torch.allclose(got, fisher @ v + damping * v, rtol=1e-7, atol=1e-9)
+        assert torch.allclose(got, _hessian_vector_product(kl, params, v) + damping * v, rtol=1e-7, atol=1e-9)
+    v = torch.randn(p, generator=gen, dtype=torch.float64)
+    damped = gauss_newton_product((net(obs), log_std.expand(5, 2)),
+                                  (1.0 / s2 / 5, torch.full((5, 2), 0.4, dtype=torch.float64)), params, 0.25)
+    assert torch.allclose(damped(v), fisher @ v + 0.25 * v, rtol=1e-7, atol=1e-9)
+    # the product can be applied any number of times (the graph is kept)
+    assert torch.allclose(gn(v), gn(v))
+
+
+def test_gauss_newton_product_skips_outputs_without_grad_and_unreached_params():
+    """A frozen log-std (an output that needs no grad) drops out; a parameter no output reaches gets 0."""
+    lin = torch.nn.Linear(2, 1).double()
+    unused = torch.nn.Parameter(torch.ones(3, dtype=torch.float64))
+    x = torch.tensor([[1.0, 2.0]], dtype=torch.float64)
+    frozen = torch.zeros(1, 1, dtype=torch.float64)  # requires_grad False
+    gn = gauss_newton_product((lin(x), frozen), (torch.tensor(3.0, dtype=torch.float64), 5.0),
+                              [*lin.parameters(), unused], 0.5)
+    v = torch.arange(1.0, 7.0, dtype=torch.float64)  # (w1, w2, b, u1, u2, u3)
+    jac = torch.tensor([1.0, 2.0, 1.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+    assert torch.allclose(gn(v), 3.0 * jac * torch.dot(jac, v) + 0.5 * v)
+    nothing = gauss_newton_product((frozen,), (1.0,), [unused], 0.5)
+    ones = torch.ones(3, dtype=torch.float64)
+    assert torch.equal(nothing(ones), 0.5 * ones)
 
 
 def test_fisher_also_matches_score_outer_product_monte_carlo():
     """Independent check of the Fisher definition on a one-parameter-group Gaussian (log_std only)."""
     log_std = torch.nn.Parameter(torch.tensor([0.1, -0.2], dtype=torch.float64))
     mean = torch.zeros(1, 2, dtype=torch.float64)
-    kl = gaussian_kl(mean, log_std.detach().expand(1, 2), mean, log_std.expand(1, 2)).mean()
-    grad_kl = flat_grad(kl, [log_std], create_graph=True)
     gen = torch.Generator().manual_seed(0)
     samples = torch.randn(200_000, 2, generator=gen, dtype=torch.float64) * torch.exp(log_std.detach())
     lp = gaussian_log_prob(mean.expand(200_000, 2), log_std.expand(200_000, 2), samples)
@@ -93,9 +120,11 @@ def test_fisher_also_matches_score_outer_product_monte_carlo():
     fisher_mc = scores.T @ scores / samples.shape[0]
     assert lp.shape == (200_000,)
     v = torch.tensor([1.0, -2.0], dtype=torch.float64)
-    fvp = fisher_vector_product(grad_kl, [log_std], v, 0.0)
+    fvp = gauss_newton_product((log_std.expand(1, 2),), (2.0,), [log_std], 0.0)(v)
     assert torch.allclose(fvp, fisher_mc @ v, rtol=0.03, atol=0.03)
     assert torch.allclose(fvp, 2.0 * v)  # analytic Fisher of log_std is 2 I
+    kl = gaussian_kl(mean, log_std.detach().expand(1, 2), mean, log_std.expand(1, 2)).mean()
+    assert torch.allclose(_hessian_vector_product(kl, [log_std], v), fvp)
 
 
 def test_gae_hand_computation_with_truncation_and_termination():

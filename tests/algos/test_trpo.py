@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import io
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -221,3 +223,88 @@ def test_trpo_learns_inverted_pendulum():
             done = term or trunc
         rets.append(ret)
     assert np.mean(rets) >= 900, rets
+
+
+@pytest.mark.parametrize("subsample", [1, 3])
+@pytest.mark.parametrize("freeze", [[], ["pi.log_std"], ["pi.net.trunk"]])
+def test_fisher_product_is_the_kl_hessian_on_every_kth_sample(subsample, freeze):
+    """Step 4's product equals the double-backprop Hessian of the mean KL over obs[::k] at the old
+    parameters (plus damping), for the trainable parameters only (frozen log-std or trunk)."""
+    from algos import transfer
+    from algos.maths import flat_grad
+    from algos.trpo import OldPolicy, mean_kl
+
+    cfg = TRPOConfig(policy_net=NetConfig((8, 8)), value_net=NetConfig((8,)), damping=0.3,
+                     fisher_subsample=subsample)
+    algo = TRPO(4, 2, -np.ones(2), np.ones(2), cfg, seed=1)
+    with torch.no_grad():
+        algo.pi.log_std.copy_(torch.tensor([-0.4, 0.3]))
+    transfer.freeze(algo.modules, freeze)
+    params = transfer.trainable_parameters(algo.pi)
+    obs = torch.randn(10, 4, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        m, ls = algo.pi(obs)
+        old = OldPolicy(m.clone(), ls.clone(), torch.zeros(10))
+    fvp = algo._fisher_product(params, obs, old)
+    sub = obs[::subsample]
+    sub_old = OldPolicy(old.mean[::subsample], old.log_std[::subsample], old.logp[::subsample])
+    grad_kl = flat_grad(mean_kl(algo.pi, sub, sub_old), params, create_graph=True)
+    gen = torch.Generator().manual_seed(4)
+    for _ in range(2):
+        v = torch.randn(grad_kl.numel(), generator=gen)
+        expected = flat_grad(torch.dot(grad_kl, v), params, retain_graph=True) + 0.3 * v
+        assert torch.allclose(fvp(v), expected, rtol=1e-4, atol=1e-6)
+    if subsample > 1:  # the whole batch gives a different matrix: the subsample is really used
+        whole = dataclasses.replace(cfg, fisher_subsample=1)
+        full = TRPO(4, 2, -np.ones(2), np.ones(2), whole, seed=1)
+        full.pi.load_state_dict(algo.pi.state_dict())
+        transfer.freeze(full.modules, freeze)
+        v = torch.randn(grad_kl.numel(), generator=gen)
+        assert not torch.allclose(full._fisher_product(transfer.trainable_parameters(full.pi), obs, old)(v),
+                                  fvp(v), rtol=1e-3)
+
+
+def test_fisher_subsample_is_validated():
+    with pytest.raises(ValueError, match="fisher_subsample"):
+        TRPOConfig(fisher_subsample=0)
+
+
+def _value_fit_case(holdout, epochs, noise_only, seed=0):
+    cfg = TRPOConfig(policy_net=NetConfig((8,)), value_net=NetConfig((16,)), value_epochs=epochs,
+                     value_minibatch_size=32, value_holdout=holdout, normalize_values=False)
+    algo = TRPO(3, 1, -np.ones(1), np.ones(1), cfg, seed=seed)
+    gen = torch.Generator().manual_seed(seed)
+    obs = torch.randn(400, 3, generator=gen)
+    noise = torch.randn(400, generator=gen)
+    returns = noise if noise_only else obs @ torch.tensor([1.0, -2.0, 0.5]) + 0.1 * noise
+    return algo, obs, returns
+
+
+def test_value_holdout_stops_when_the_held_out_loss_stops_falling_and_keeps_the_best_weights():
+    algo, obs, returns = _value_fit_case(0.25, 200, noise_only=True)
+    split_rng = copy.deepcopy(algo.rng)
+    out = algo._fit_value(obs, returns)
+    held = torch.as_tensor(split_rng.permutation(400))[:100]
+    assert 1 <= out["value_epochs"] < 200  # pure noise: nothing to learn, it stops early
+    with torch.no_grad():
+        kept = float((algo.vf(obs[held]) - returns[held]).pow(2).mean())
+    assert kept == pytest.approx(out["value_holdout_loss"], rel=1e-6)
+    # the held-out rows never enter a gradient step: the steps taken are those of 300 rows
+    steps = int(next(iter(algo.vf_opt.state.values()))["step"])
+    assert steps == out["value_epochs"] * math.ceil(300 / 32)
+
+
+def test_value_holdout_learnable_target_runs_more_epochs_and_fits():
+    algo, obs, returns = _value_fit_case(0.25, 30, noise_only=False)
+    out = algo._fit_value(obs, returns)
+    assert out["value_epochs"] >= 10
+    assert out["value_holdout_loss"] < 0.2 * float(returns.var())
+
+
+def test_value_fit_without_holdout_runs_every_epoch_on_the_whole_batch():
+    algo, obs, returns = _value_fit_case(0.0, 3, noise_only=True)
+    out = algo._fit_value(obs, returns)
+    assert set(out) == {"value_loss"}
+    assert int(next(iter(algo.vf_opt.state.values()))["step"]) == 3 * math.ceil(400 / 32)
+    with pytest.raises(ValueError, match="value_holdout"):
+        TRPOConfig(value_holdout=0.6)
