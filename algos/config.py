@@ -104,10 +104,12 @@ class TRPOConfig:
     cg_residual_tol: float = 1e-10
     """CG stops early when the squared residual norm falls below this, in [0, 1]."""
 
-    fisher_subsample: int = 1
-    """Fisher-vector products (step 4's conjugate gradient) use every k-th sample of the batch; the
-    surrogate gradient and the line search always use all of it. OpenAI baselines' TRPO uses 5
-    (sb3-contrib's ``sub_sampling_factor`` subsamples the whole policy step instead). In [1, 1000]."""
+    fisher_max_samples: int = 4096
+    """Fisher-vector products (step 4's conjugate gradient) use at most this many samples of the batch,
+    evenly strided (every ceil(B / n)-th); the surrogate gradient and the line search always use all of
+    it. 0: the whole batch. A 1024-step batch is used whole; a 16384-step one every 4th sample. OpenAI
+    baselines' TRPO uses every 5th sample, sb3-contrib's ``sub_sampling_factor`` subsamples the whole
+    policy step instead. In [0, 1e9]."""
 
     line_search_steps: int = 10
     """Maximum backtracking steps (step fractions 1, b, b^2, ...), in [1, 50]."""
@@ -157,7 +159,7 @@ class TRPOConfig:
         check_range("damping", self.damping, 0.0, 10.0)
         check_int("cg_iters", self.cg_iters, 1, 100)
         check_range("cg_residual_tol", self.cg_residual_tol, 0.0, 1.0)
-        check_int("fisher_subsample", self.fisher_subsample, 1, 1000)
+        check_int("fisher_max_samples", self.fisher_max_samples, 0, 1_000_000_000)
         check_int("line_search_steps", self.line_search_steps, 1, 50)
         check_range(
             "line_search_backtrack",
@@ -259,6 +261,15 @@ class DDPGConfig:
     """With exploration_buffer="separate": fraction of each critic minibatch drawn from B^e (when it
     holds data), in [0, 1]."""
 
+    matmul_dtype: str = "float32"
+    """Precision of the networks' forward and backward passes in a gradient step: "float32" (default;
+    equal to SB3's DDPG to float rounding) or "bfloat16" (opt-in: ``torch.autocast`` around the losses,
+    so the matrix products run in bfloat16 while parameters, gradients, Adam moments, targets and the
+    loss reduction stay float32). bfloat16 pays only on hardware with native bfloat16 matrix units (x86
+    AMX / AVX512-BF16, recent GPUs): about 0.6-0.8x the float32 step time on the AMX CPU of
+    benchmarks/results/learner_step.md, and slower than float32 where bfloat16 is emulated. It keeps
+    about 3 significant digits in Q(s, a), so TD errors smaller than ~1% of |Q| are noise."""
+
     def __post_init__(self) -> None:
         for name in ("actor_net", "critic_net"):
             object.__setattr__(self, name, _nested(name, getattr(self, name), NetConfig))
@@ -278,6 +289,7 @@ class DDPGConfig:
         check_choice("exploration_buffer", self.exploration_buffer, ("shared", "separate"))
         check_range("exploration_batch_fraction", self.exploration_batch_fraction, 0.0, 1.0)
         check_bool("normalize_observations", self.normalize_observations)
+        check_choice("matmul_dtype", self.matmul_dtype, ("float32", "bfloat16"))
 
 
 # --------------------------------------------------------------------------------------------

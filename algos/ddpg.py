@@ -30,6 +30,7 @@ rebuilds the optimizers from the trainable parameters only.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
@@ -39,6 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from algos import seeding
 from algos.config import DDPGConfig
@@ -64,6 +66,9 @@ from algos.transfer import freeze as freeze_layers
 
 __all__ = ["DDPG", "compute_loss_critic", "compute_loss_actor"]
 
+# The replay fields one gradient step reads (truncation and the exploration flag are not needed).
+_MINIBATCH_KEYS = ("obs", "actions", "rewards", "next_obs", "terminated")
+
 
 def compute_loss_critic(
     critic: nn.Module,
@@ -80,13 +85,14 @@ def compute_loss_critic(
 
     Shapes: obs/next_obs (B, D) normalized, actions (B, A), rewards/terminated (B,) float.
     Returns (loss scalar, Q(s, a) (B,) detached). Only ``terminated`` stops the bootstrap: a time-limit
-    truncation is not a terminal state (Pardo et al. 2018).
+    truncation is not a terminal state (Pardo et al. 2018). The loss is ``F.mse_loss`` (one kernel
+    forward and backward; SB3's DDPG uses the same call).
     """
     with torch.no_grad():
         target_q = critic_target(next_obs, actor_target(next_obs))
         y = rewards + gamma * (1.0 - terminated) * target_q
     q = critic(obs, actions)
-    return torch.mean((q - y) ** 2), q.detach()
+    return F.mse_loss(q, y), q.detach()
 
 
 def compute_loss_actor(actor: nn.Module, critic: nn.Module, obs: torch.Tensor) -> torch.Tensor:
@@ -94,8 +100,9 @@ def compute_loss_actor(actor: nn.Module, critic: nn.Module, obs: torch.Tensor) -
 
     Shapes: obs (B, D) normalized -> scalar. The caller differentiates it with respect to the actor's
     parameters only (``backward(inputs=...)``), so no gradient of the critic's weights is computed.
+    The mean is taken in float32 also when the networks run under a bfloat16 autocast.
     """
-    return -critic(obs, actor(obs)).mean()
+    return -critic(obs, actor(obs)).float().mean()
 
 
 class DDPG:
@@ -145,6 +152,8 @@ class DDPG:
         self.action_low, self.action_high = low, high
         self.device = torch.device(device)
         self.seed = int(seed)
+        # None: plain float32 passes; otherwise the autocast dtype of the losses (DDPGConfig.matmul_dtype)
+        self._amp_dtype = None if cfg.matmul_dtype == "float32" else getattr(torch, cfg.matmul_dtype)
 
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
@@ -180,11 +189,23 @@ class DDPG:
         for p in list(self.actor_target.parameters()) + list(self.critic_target.parameters()):
             p.requires_grad_(False)
         self._actor_params = trainable_parameters(self.actor)
+        self._critic_params = trainable_parameters(self.critic)
         # Optimizers see trainable parameters only, so frozen layers get neither Adam moments nor decay.
-        self.actor_optim = make_adam(trainable_parameters(self.actor), lr=cfg.actor_lr)
+        self.actor_optim = make_adam(self._actor_params, lr=cfg.actor_lr)
         self.critic_optim = make_adam(
-            trainable_parameters(self.critic), lr=cfg.critic_lr, weight_decay=cfg.critic_weight_decay
+            self._critic_params, lr=cfg.critic_lr, weight_decay=cfg.critic_weight_decay
         )
+        # Polyak pairs of both networks, trainable parameters only: frozen ones are skipped, since
+        # x * (1 - tau) + tau * x is not bitwise x in floating point and a "no-op" blend would let frozen
+        # target layers drift by rounding. One list, so the blend is one multi-tensor kernel per step.
+        pairs = [
+            (t, o)
+            for target, online in ((self.critic_target, self.critic), (self.actor_target, self.actor))
+            for t, o in zip(target.parameters(), online.parameters(), strict=True)
+            if o.requires_grad
+        ]
+        self._polyak_targets = [t for t, _ in pairs]
+        self._polyak_sources = [o for _, o in pairs]
 
     @property
     def modules(self) -> nn.ModuleDict:
@@ -324,17 +345,20 @@ class DDPG:
         """Minibatch (tensors, normalized obs) and the number of leading rows that come from B^d."""
         bs = self.config.batch_size
         if self.replay_explore is None or len(self.replay_explore) == 0:
-            parts = [self.replay.sample(bs)]
+            data = self.replay.sample(bs, _MINIBATCH_KEYS)  # one gather per field, no further copy
             n_d = bs
         elif len(self.replay) == 0:
-            parts = [self.replay_explore.sample(bs)]
+            data = self.replay_explore.sample(bs, _MINIBATCH_KEYS)
             n_d = 0
         else:
             n_e = min(bs - 1, max(0, int(round(bs * self.config.exploration_batch_fraction))))
             n_d = bs - n_e
-            parts = [self.replay.sample(n_d)] + ([self.replay_explore.sample(n_e)] if n_e else [])
-        data = {k: np.concatenate([p[k] for p in parts]) for k in ("obs", "actions", "rewards", "next_obs",
-                                                                    "terminated")}
+            parts = [self.replay.sample(n_d, _MINIBATCH_KEYS)]
+            if n_e:
+                parts.append(self.replay_explore.sample(n_e, _MINIBATCH_KEYS))
+            data = parts[0] if len(parts) == 1 else {
+                k: np.concatenate([p[k] for p in parts]) for k in _MINIBATCH_KEYS
+            }
         out = {
             "obs": self._norm(data["obs"]),
             "next_obs": self._norm(data["next_obs"]),
@@ -344,46 +368,56 @@ class DDPG:
         }
         return out, n_d
 
-    def _clip(self, module: nn.Module) -> None:
+    def _clip(self, params: list[nn.Parameter]) -> None:
         if self.config.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(trainable_parameters(module), self.config.max_grad_norm)
+            nn.utils.clip_grad_norm_(params, self.config.max_grad_norm)
 
-    def _polyak(self, target: nn.Module, online: nn.Module) -> None:
-        # Frozen parameters are skipped: x * (1 - tau) + tau * x is not bitwise x in floating point, so a
-        # "no-op" blend would let frozen target layers drift by rounding.
-        pairs = [
-            (t, o) for t, o in zip(target.parameters(), online.parameters(), strict=True) if o.requires_grad
-        ]
-        polyak_update([t for t, _ in pairs], [o for _, o in pairs], self.config.tau)
+    @staticmethod
+    def _clear_grads(params: list[nn.Parameter]) -> None:
+        # What optimizer.zero_grad(set_to_none=True) does, minus its profiler scope and per-group loops.
+        # None rather than zeros: the backward pass then stores its gradient tensors as they are instead of
+        # adding them into zeroed buffers.
+        for p in params:
+            p.grad = None
+
+    def _precision(self) -> contextlib.AbstractContextManager:
+        """The context of the loss computations: nothing for float32, ``torch.autocast`` otherwise (the
+        backward pass then runs in the dtypes its forward pass chose)."""
+        if self._amp_dtype is None:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=self._amp_dtype)
 
     def _gradient_step(self) -> tuple[float, float | None, float]:
         cfg = self.config
         mb, n_d = self._sample()
-        critic_loss, q = compute_loss_critic(
-            self.critic, self.critic_target, self.actor_target,
-            mb["obs"], mb["actions"], mb["rewards"], mb["next_obs"], mb["terminated"], cfg.gamma,
-        )
-        self.critic_optim.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self._clip(self.critic)
+        with self._precision():
+            critic_loss, q = compute_loss_critic(
+                self.critic, self.critic_target, self.actor_target,
+                mb["obs"], mb["actions"], mb["rewards"], mb["next_obs"], mb["terminated"], cfg.gamma,
+            )
+        self._clear_grads(self._critic_params)
+        critic_loss.backward()  # the targets and the minibatch need no gradient: only the critic's
+        self._clip(self._critic_params)
         self.critic_optim.step()
         self.grad_steps += 1
 
         actor_loss_value = None
         if self.grad_steps % cfg.policy_delay == 0:
             if n_d > 0:
-                actor_loss = compute_loss_actor(self.actor, self.critic, mb["obs"][:n_d])
-                self.actor_optim.zero_grad(set_to_none=True)
+                obs = mb["obs"] if n_d == mb["obs"].shape[0] else mb["obs"][:n_d]
+                with self._precision():
+                    actor_loss = compute_loss_actor(self.actor, self.critic, obs)
+                self._clear_grads(self._actor_params)
                 # Only the actor's gradients: autograd then skips the critic's weight gradients (a third
                 # of the critic's backward pass) and leaves the critic's .grad untouched.
                 actor_loss.backward(inputs=self._actor_params)
-                self._clip(self.actor)
+                self._clip(self._actor_params)
                 self.actor_optim.step()
                 self.actor_steps += 1
-                actor_loss_value = float(actor_loss.detach())
-            self._polyak(self.critic_target, self.critic)
-            self._polyak(self.actor_target, self.actor)
-        return float(critic_loss.detach()), actor_loss_value, float(q.mean())
+                actor_loss_value = actor_loss.item()
+            # both target networks in one multi-tensor blend (frozen parameters are not in the lists)
+            polyak_update(self._polyak_targets, self._polyak_sources, cfg.tau)
+        return critic_loss.item(), actor_loss_value, q.float().mean().item()
 
     # ------------------------------------------------------------------ state
     def state_dict(self, include_replay: bool = True) -> dict[str, Any]:

@@ -218,14 +218,24 @@ class ReplayBuffer:
         self.size = min(self.size + n, self.capacity)
         self.total_added += n
 
-    def sample(self, batch_size: int) -> dict[str, np.ndarray]:
-        """Uniformly sample ``batch_size`` stored transitions (with replacement): dict of (B, ...)."""
+    def sample(self, batch_size: int, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Uniformly sample ``batch_size`` stored transitions (with replacement): dict of (B, ...).
+
+        ``keys``: only these fields (default: all seven). Each array is one gather from the ring buffer
+        (``np.take``, a fresh array the caller owns); the rows drawn do not depend on ``keys``.
+        """
         if self.size == 0:
             raise ValueError("cannot sample from an empty ReplayBuffer")
         if isinstance(batch_size, bool) or not isinstance(batch_size, int | np.integer) or batch_size < 1:
             raise ValueError(f"batch_size={batch_size!r} must be an integer >= 1")
+        if keys is None:
+            keys = self._KEYS
+        else:
+            unknown = [k for k in keys if k not in self._KEYS]
+            if unknown:
+                raise ValueError(f"unknown ReplayBuffer keys {unknown}; known: {list(self._KEYS)}")
         idx = self.rng.integers(0, self.size, size=int(batch_size))
-        return {k: getattr(self, k)[idx] for k in self._KEYS}
+        return {k: np.take(getattr(self, k), idx, axis=0) for k in keys}
 
     def state_dict(self, include_data: bool = True) -> dict:
         """Counters, generator state and (by default) the stored transitions, for exact resume."""

@@ -160,11 +160,29 @@ def test_shared_buffer_keeps_the_flag():
     assert algo.replay_explore is None and len(algo.replay) == 20 and algo.replay.exploratory[:20].all()
 
 
+def test_minibatch_reads_only_the_fields_a_step_needs_and_the_same_rows():
+    algo = DDPG(3, 2, LOW, HIGH, _cfg(), seed=0)
+    algo.add(_batch(10, 2))
+    twin = copy.deepcopy(algo.replay)
+    part = algo.replay.sample(32, ("obs", "terminated"))
+    full = twin.sample(32)  # the same generator state: the same rows, whatever the fields
+    assert set(part) == {"obs", "terminated"}
+    np.testing.assert_array_equal(part["obs"], full["obs"])
+    assert not np.shares_memory(part["obs"], algo.replay.obs)  # a copy the caller owns
+    with pytest.raises(ValueError, match="unknown ReplayBuffer keys"):
+        algo.replay.sample(4, ("obs", "dones"))
+    mb, n_d = algo._sample()
+    assert set(mb) == {"obs", "actions", "rewards", "next_obs", "terminated"} and n_d == 32
+    assert all(v.dtype == torch.float32 and v.shape[0] == 32 for v in mb.values())
+
+
 # --- learning signal on a tiny problem (seconds)
-def test_actor_finds_the_best_action_of_a_one_step_task():
+@pytest.mark.parametrize("matmul_dtype", ["float32", "bfloat16"])
+def test_actor_finds_the_best_action_of_a_one_step_task(matmul_dtype):
     # Every transition is terminal with reward -|a - a*|^2: Q learns the reward, mu moves to a*.
     target = np.array([0.5, -1.0])
-    algo = DDPG(3, 2, LOW, HIGH, _cfg(batch_size=64, actor_lr=3e-3, critic_lr=3e-3, utd_ratio=3.0), seed=1)
+    algo = DDPG(3, 2, LOW, HIGH, _cfg(batch_size=64, actor_lr=3e-3, critic_lr=3e-3, utd_ratio=3.0,
+                                      matmul_dtype=matmul_dtype), seed=1)
     rng = np.random.default_rng(0)
     for _ in range(30):
         obs = rng.standard_normal((20, 1, 3))
@@ -176,6 +194,32 @@ def test_actor_finds_the_best_action_of_a_one_step_task():
         ))
     a = algo.act(rng.standard_normal((50, 3)))
     np.testing.assert_allclose(a.mean(0), target, atol=0.15)
+
+
+def test_bfloat16_steps_stay_near_the_float32_steps_and_keep_float32_state():
+    """matmul_dtype="bfloat16" changes only the precision of the passes: from the same weights and
+    minibatches, 10 steps move the parameters along nearly the same path (Adam's first steps are
+    sign-like, so the difference is small against the change itself), and every stored tensor (parameters,
+    gradients, Adam moments, targets) stays float32."""
+    algos = {d: DDPG(3, 2, LOW, HIGH, _cfg(matmul_dtype=d), seed=0) for d in ("float32", "bfloat16")}
+    f32_start = algos["float32"]
+    start = _params(f32_start.actor) | {"c." + k: v for k, v in _params(f32_start.critic).items()}
+    for algo in algos.values():
+        algo.add(_batch(20, 2))
+        for _ in range(10):
+            cl, al, q = algo._gradient_step()
+            assert np.isfinite([cl, al, q]).all()
+    f32, b16 = ({**_params(a.actor), **{"c." + k: v for k, v in _params(a.critic).items()}}
+                for a in (algos["float32"], algos["bfloat16"]))
+    moved = torch.cat([(f32[k] - start[k]).flatten() for k in start]).norm()
+    apart = torch.cat([(f32[k] - b16[k]).flatten() for k in start]).norm()
+    assert moved > 0 and apart < 0.2 * moved, (float(apart), float(moved))
+    b = algos["bfloat16"]
+    tensors = [*b.actor.parameters(), *b.critic.parameters(), *b.actor_target.parameters(),
+               *b.critic_target.parameters(), *(p.grad for p in b.critic.parameters())]
+    for opt in (b.actor_optim, b.critic_optim):
+        tensors += [t for st in opt.state.values() for k, t in st.items() if k != "step"]
+    assert all(t.dtype == torch.float32 for t in tensors)
 
 
 # --- state
@@ -278,7 +322,7 @@ def test_transfer_size_mismatch_names_both_sizes():
 @pytest.mark.parametrize(
     "field,value",
     [("tau", 0.0), ("gamma", 1.5), ("batch_size", 0), ("utd_ratio", 0.0), ("exploration_buffer", "both"),
-     ("critic_action_layer", 2), ("learning_starts", -1), ("policy_delay", 0)],
+     ("critic_action_layer", 2), ("learning_starts", -1), ("policy_delay", 0), ("matmul_dtype", "float16")],
 )
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
