@@ -15,7 +15,7 @@ One :meth:`TRPO.update` on a (T, N) batch collected with the current weights:
 3. Surrogate ``L(theta) = mean(pi_theta(a|s) / pi_old(a|s) * A)`` and its gradient g, where
    ``a`` is the Gaussian's unclipped sample (``raw_actions``) when the batch carries it.
 4. ``x ~= F^-1 g`` by conjugate gradient with the Fisher-vector product of the mean-KL Hessian
-   plus damping, in its Gauss-Newton form, on every ``fisher_subsample``-th sample.
+   plus damping, in its Gauss-Newton form, on at most ``fisher_max_samples`` evenly strided samples.
 5. Full step ``sqrt(2 delta / x^T F x) * x`` (the largest step whose quadratic KL model equals
    ``max_kl``), then backtracking line search accepting the first fraction whose exact mean KL is
    <= ``max_kl`` *and* whose surrogate improves; otherwise the policy is left unchanged.
@@ -94,6 +94,12 @@ def mean_kl(pi: GaussianPolicy, obs: torch.Tensor, old: OldPolicy) -> torch.Tens
     """Mean over the batch of KL(pi_old(.|s) || pi(.|s)) (scalar), the trust region's measure."""
     mean, log_std = pi(obs)
     return gaussian_kl(old.mean, old.log_std, mean, log_std).mean()
+
+
+def fisher_stride(batch_size: int, max_samples: int) -> int:
+    """Stride k of the Fisher subsample ``obs[::k]``: the smallest with at most ``max_samples`` rows
+    (1 when ``max_samples`` is 0 or the batch is no larger)."""
+    return max(1, math.ceil(batch_size / max_samples)) if max_samples else 1
 
 
 class TRPO:
@@ -388,13 +394,14 @@ class TRPO:
     def _fisher_product(self, params: list[nn.Parameter], obs: torch.Tensor, old: OldPolicy,
                         ) -> Callable[[torch.Tensor], torch.Tensor]:
         """Step 4's ``v -> (F + damping I) v``, F the Hessian of the mean KL at the old parameters,
-        on every ``fisher_subsample``-th sample (OpenAI baselines' trpo_mpi uses every 5th).
+        on at most ``fisher_max_samples`` samples, every ``ceil(B / fisher_max_samples)``-th (OpenAI
+        baselines' trpo_mpi uses every 5th).
 
         In the Gauss-Newton form (:func:`algos.maths.gauss_newton_product`): the KL of a diagonal
         Gaussian has curvature 1/var_old in the mean and 2 in the log-std (per sample; the batch
         mean divides by n), and zero gradient at the old parameters, so this is the exact Hessian
         that the double backward through ``grad KL`` gives, at about half the cost."""
-        k = self.config.fisher_subsample
+        k = fisher_stride(obs.shape[0], self.config.fisher_max_samples)
         obs_f, old_log_std = (obs, old.log_std) if k == 1 else (obs[::k], old.log_std[::k])
         n = obs_f.shape[0]
         mean, log_std = self.pi(obs_f)

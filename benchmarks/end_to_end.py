@@ -67,6 +67,7 @@ def ours(algo: str, args, logdir: Path, threads: int) -> dict:
             "value_net": {"hidden_sizes": [64, 64], "activation": "tanh"}, "max_kl": 0.01, "cg_iters": 15,
             "damping": 0.1, "line_search_steps": 10, "line_search_backtrack": 0.8, "value_epochs": 10,
             "value_minibatch_size": 128, "value_lr": 1e-3, "gamma": 0.99, "gae_lambda": 0.95,
+            **getattr(args, "trpo_overrides", {}),
         }, train={"total_steps": args.trpo_steps, "steps_per_iteration": args.trpo_batch})
     else:
         data = dict(common, algo={
@@ -102,6 +103,7 @@ def ours(algo: str, args, logdir: Path, threads: int) -> dict:
     res = out["res"]
     cpu_s = cpu.total()
     return {"steps": res["total_steps"], "loop_s": res["wall_time"], "total_s": total,
+            "learner_cpu_s": cpu.learner(), "workers_cpu_s": cpu.workers(), "driver_cpu_s": cpu.driver(),
             "sps": res["total_steps"] / res["wall_time"], "startup_s": total - res["wall_time"],
             "cpu_s": cpu_s, "steps_per_cpu_s": res["total_steps"] / cpu_s if cpu_s > 0 else float("nan"),
             "return": res["mean_return"]}
@@ -136,7 +138,8 @@ class _ActorCPU:
             return
         if self.driver0 is None:
             self.driver0 = time.process_time()
-        pids = [info.get("learner_pid")] + [w["pid"] for w in info.get("workers", [])]
+        self.learner_pid = info.get("learner_pid")
+        pids = [self.learner_pid] + [w["pid"] for w in info.get("workers", [])]
         for pid in pids:
             if pid is None:
                 continue
@@ -145,9 +148,18 @@ class _ActorCPU:
                 self.first.setdefault(pid, value)
                 self.last[pid] = value
 
+    def driver(self) -> float:
+        return time.process_time() - self.driver0 if self.driver0 is not None else 0.0
+
+    def learner(self) -> float:
+        p = getattr(self, "learner_pid", None)
+        return self.last[p] - self.first[p] if p in self.last else 0.0
+
+    def workers(self) -> float:
+        return sum(self.last[p] - self.first[p] for p in self.last) - self.learner()
+
     def total(self) -> float:
-        driver = time.process_time() - self.driver0 if self.driver0 is not None else 0.0
-        return driver + sum(self.last[p] - self.first[p] for p in self.last)
+        return self.driver() + sum(self.last[p] - self.first[p] for p in self.last)
 
 
 def median_run(runs: list[dict]) -> dict:

@@ -59,9 +59,9 @@ from algos.trpo import TRPO  # noqa: E402
 ENV_ID = "Hopper-v5"
 
 
-def evaluate(act, episodes: int, seed: int) -> float:
+def evaluate(act, episodes: int, seed: int, env_id: str = ENV_ID) -> float:
     """Mean undiscounted return of ``episodes`` deterministic episodes; ``act(obs (1, D)) -> (1, A)``."""
-    env = gym.make(ENV_ID)
+    env = gym.make(env_id)
     rets = []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
@@ -91,11 +91,11 @@ def run_ours(args, seed: int) -> dict:
         value_epochs=args.critic_epochs,
         value_minibatch_size=128,
         # the settings sb3-contrib has too (its sub_sampling_factor=1); --ours-set changes them
-        fisher_subsample=1,
+        fisher_max_samples=0,
         value_holdout=0.0,
     )
     cfg = dataclasses.replace(cfg, **ours_overrides(args))
-    env = gym.make(ENV_ID)
+    env = gym.make(args.env)
     algo = TRPO(
         env.observation_space.shape[0],
         env.action_space.shape[0],
@@ -105,18 +105,19 @@ def run_ours(args, seed: int) -> dict:
         seed=seed,
     )
     env.close()
-    col = Collector([lambda: gym.make(ENV_ID)], algo.make_policy(), seed=seed)
+    col = Collector([lambda: gym.make(args.env)] * args.envs, algo.make_policy(), seed=seed)
     curve, train_time, train_cpu, it = [], 0.0, 0.0, 0
     while col.total_steps < args.steps:
         t0, c0 = time.perf_counter(), time.process_time()
         col.set_weights(algo.policy_weights())
-        batch, _ = col.collect(args.n_steps)
+        batch, _ = col.collect(args.n_steps // args.envs)
         algo.update(batch)
         train_time += time.perf_counter() - t0
         train_cpu += time.process_time() - c0
         it += 1
         if it % args.eval_every == 0 or col.total_steps >= args.steps:
-            ret = evaluate(lambda o: algo.act(o, deterministic=True), args.eval_episodes, 10_000 + seed * 100)
+            ret = evaluate(lambda o: algo.act(o, deterministic=True), args.eval_episodes, 10_000 + seed * 100,
+                           args.env)
             curve.append((col.total_steps, ret, train_time, train_cpu))
             print(
                 f"ours seed={seed} steps={col.total_steps} eval={ret:.1f} train_time={train_time:.0f}s",
@@ -149,13 +150,14 @@ def run_sb3(args, seed: int) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     venv = VecNormalize(
-        DummyVecEnv([lambda: gym.make(ENV_ID)]), norm_obs=True, norm_reward=args.sb3_norm_reward, gamma=0.99
+        DummyVecEnv([lambda: gym.make(args.env)] * args.envs), norm_obs=True,
+        norm_reward=args.sb3_norm_reward, gamma=0.99
     )
     model = SB3TRPO(
         "MlpPolicy",
         venv,
         learning_rate=1e-3,
-        n_steps=args.n_steps,
+        n_steps=args.n_steps // args.envs,
         batch_size=128,
         gamma=0.99,
         cg_max_steps=args.cg_iters,
@@ -243,7 +245,7 @@ def summarize(results: list[dict], args) -> str:
     except OSError:
         commit = "unknown"
     lines = [
-        "# TRPO on Hopper-v5: ours (algos.trpo) vs sb3-contrib TRPO",
+        f"# TRPO on {args.env}: ours (algos.trpo) vs sb3-contrib TRPO",
         "",
         "Written by `benchmarks/trpo_hopper.py` (do not edit by hand).",
         "",
@@ -259,7 +261,7 @@ def summarize(results: list[dict], args) -> str:
         f"- versions: python {info['python']}, torch {info['torch']}, gymnasium {info['gymnasium']}, "
         f"sb3-contrib {info['sb3_contrib']}; OMP_NUM_THREADS=1, torch threads 1",
         f"- settings (both): steps={args.steps}, "
-        f"n_steps/iteration={args.n_steps} (1 env), "
+        f"n_steps/iteration={args.n_steps} ({args.envs} env{'s' if args.envs > 1 else ''}), "
         f"64-64 tanh pi and vf, gamma 0.99, lambda 0.95, max_kl 0.01, damping 0.1, cg_iters {args.cg_iters}, "
         f"critic epochs {args.critic_epochs} x minibatch 128 Adam lr 1e-3; sb3 VecNormalize(obs, "
         f"reward={args.sb3_norm_reward}); ours obs normalization + standardized value targets",
@@ -376,7 +378,7 @@ def _plot(by_impl: dict, out: Path) -> Path | None:
             ax.plot(xs, ys, label=f"{impl} seed {r['seed']}")
     ax.set_xlabel("env steps")
     ax.set_ylabel("deterministic eval return")
-    ax.set_title("TRPO Hopper-v5")
+    ax.set_title(f"TRPO {out.stem}")
     ax.legend()
     png = out.with_suffix(".png")
     fig.savefig(png, dpi=100, bbox_inches="tight")
@@ -385,7 +387,8 @@ def _plot(by_impl: dict, out: Path) -> Path | None:
 
 def settings_key(args) -> str:
     """Runs with equal keys are comparable and are merged into one report."""
-    return (
+    env = "" if (args.env, args.envs) == (ENV_ID, 1) else f"{args.env}x{args.envs}_"
+    return env + (
         f"steps{args.steps}_n{args.n_steps}_cg{args.cg_iters}_ce{args.critic_epochs}_ee{args.eval_every}"
         f"_ep{args.eval_episodes}_nr{args.sb3_norm_reward}"
     )
@@ -410,7 +413,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=300_000)
     p.add_argument("--seeds", type=int, default=3, help="number of seeds (seed-start .. seed-start+seeds-1)")
     p.add_argument("--seed-start", type=int, default=0)
-    p.add_argument("--n-steps", type=int, default=1024, help="env steps per TRPO iteration")
+    p.add_argument("--env", default=ENV_ID, help="Gymnasium id (the cached runs are keyed by it)")
+    p.add_argument("--envs", type=int, default=1, help="envs stepped in turn by the collector")
+    p.add_argument("--n-steps", type=int, default=1024, help="env steps per TRPO iteration (all envs)")
     p.add_argument("--cg-iters", type=int, default=15)
     p.add_argument("--critic-epochs", type=int, default=10)
     p.add_argument("--eval-every", type=int, default=20, help="iterations between evaluations")
@@ -419,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sb3-norm-reward", type=int, default=1, help="1: VecNormalize also normalizes rewards")
     p.add_argument("--ours-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a TRPOConfig field of ours that differs from the matched settings (repeatable), "
-                        "e.g. fisher_subsample=5; such runs are reported as their own implementation")
+                        "e.g. fisher_max_samples=0; such runs are reported as their own implementation")
     p.add_argument("--force", action="store_true", help="rerun runs whose cached result exists")
     p.add_argument("--summarize-only", action="store_true", help="only rebuild the report from cached runs")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "trpo_hopper.md")

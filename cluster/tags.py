@@ -101,7 +101,7 @@ CONFIG_TEXT = "config"
 # What the algorithm's update() returns.
 LOSSES_PREFIX = "losses/"
 LEARNER_PREFIX = "learner/"
-LEARNER_COUNTERS = frozenset({"buffer_size", "exploration_buffer_size", "grad_steps"})
+LEARNER_COUNTERS = frozenset({"buffer_size", "exploration_buffer_size", "grad_steps", "value_epochs"})
 """Metrics of ``update()`` that count things rather than measure learning: logged under ``learner/``."""
 UPDATE_TIME = "learner/update_time"
 """Key of the learner's seconds in the metrics dict a ``Learner`` call returns; the driver takes it out

@@ -225,7 +225,7 @@ def test_trpo_learns_inverted_pendulum():
     assert np.mean(rets) >= 900, rets
 
 
-@pytest.mark.parametrize("subsample", [1, 3])
+@pytest.mark.parametrize("subsample", [1, 3])  # fisher_max_samples 0 (all 10 rows) and 4 (every 3rd)
 @pytest.mark.parametrize("freeze", [[], ["pi.log_std"], ["pi.net.trunk"]])
 def test_fisher_product_is_the_kl_hessian_on_every_kth_sample(subsample, freeze):
     """Step 4's product equals the double-backprop Hessian of the mean KL over obs[::k] at the old
@@ -235,7 +235,7 @@ def test_fisher_product_is_the_kl_hessian_on_every_kth_sample(subsample, freeze)
     from algos.trpo import OldPolicy, mean_kl
 
     cfg = TRPOConfig(policy_net=NetConfig((8, 8)), value_net=NetConfig((8,)), damping=0.3,
-                     fisher_subsample=subsample)
+                     fisher_max_samples={1: 0, 3: 4}[subsample])
     algo = TRPO(4, 2, -np.ones(2), np.ones(2), cfg, seed=1)
     with torch.no_grad():
         algo.pi.log_std.copy_(torch.tensor([-0.4, 0.3]))
@@ -255,7 +255,7 @@ def test_fisher_product_is_the_kl_hessian_on_every_kth_sample(subsample, freeze)
         expected = flat_grad(torch.dot(grad_kl, v), params, retain_graph=True) + 0.3 * v
         assert torch.allclose(fvp(v), expected, rtol=1e-4, atol=1e-6)
     if subsample > 1:  # the whole batch gives a different matrix: the subsample is really used
-        whole = dataclasses.replace(cfg, fisher_subsample=1)
+        whole = dataclasses.replace(cfg, fisher_max_samples=0)
         full = TRPO(4, 2, -np.ones(2), np.ones(2), whole, seed=1)
         full.pi.load_state_dict(algo.pi.state_dict())
         transfer.freeze(full.modules, freeze)
@@ -264,9 +264,14 @@ def test_fisher_product_is_the_kl_hessian_on_every_kth_sample(subsample, freeze)
                                   fvp(v), rtol=1e-3)
 
 
-def test_fisher_subsample_is_validated():
-    with pytest.raises(ValueError, match="fisher_subsample"):
-        TRPOConfig(fisher_subsample=0)
+def test_fisher_stride_is_the_smallest_that_fits_the_sample_cap():
+    from algos.trpo import fisher_stride
+
+    assert [fisher_stride(b, 4096) for b in (1, 1024, 4096, 4097, 16384, 16385)] == [1, 1, 1, 2, 4, 5]
+    assert fisher_stride(16384, 0) == 1 and fisher_stride(10, 4) == 3
+    assert TRPOConfig().fisher_max_samples == 4096
+    with pytest.raises(ValueError, match="fisher_max_samples"):
+        TRPOConfig(fisher_max_samples=-1)
 
 
 def _value_fit_case(holdout, epochs, noise_only, seed=0):

@@ -71,6 +71,7 @@ def _make(env_id: str, target_kl: float, backtrack: float = 0.8):
         cg_iters=CG_ITERS, line_search_steps=10, line_search_backtrack=backtrack, normalize_advantages=True,
         normalize_observations=False, normalize_values=False, value_lr=VALUE_LR, value_epochs=VALUE_EPOCHS,
         value_minibatch_size=T, value_max_grad_norm=0.0,
+        fisher_max_samples=0, value_holdout=0.0,  # the matched settings (sb3's sub_sampling_factor=1)
     )
     low, high = env.action_space.low, env.action_space.high
     ours = TRPO(env.observation_space.shape[0], act_dim, low, high, cfg, seed=0)
