@@ -74,11 +74,14 @@ class WorkerPool:
             requests (``workers.placement`` and ``workers.resources``).
         keep_batch: called with ``(batch_ref, node_id)`` of every accepted sample, ``node_id`` being its
             worker's node (see the module docstring).
+        wait: wait here until every worker is built (its constructor builds K envs). False: the workers
+            build while the caller does something else (the run builds its learner meanwhile), and
+            :meth:`wait_ready` waits for them; the pool is usable only after that.
     """
 
     def __init__(self, spec: WorkerSpec, num_workers: int, max_restarts: int, cpus_per_worker: float,
                  on_change=None, backend=None, spread: bool = False,
-                 resources: dict[str, float] | None = None, keep_batch=None):
+                 resources: dict[str, float] | None = None, keep_batch=None, wait: bool = True):
         self.backend = backend if backend is not None else RayBackend()
         self.spec = spec
         self.k = spec.num_envs
@@ -95,8 +98,26 @@ class WorkerPool:
         self.levels: list[list[dict]] | None = None
         self._on_change = on_change
         try:
-            infos = self.backend.get([s.actor.info.remote() for s in self.slots])
-        except BaseException:  # e.g. the env cannot be built: the error says why; leave no actors behind
+            # calls are queued behind each actor's constructor: these arrive once the worker is built
+            self._info_refs: list | None = [s.actor.info.remote() for s in self.slots]
+        except BaseException:
+            self.shutdown()
+            raise
+        if wait:
+            self.wait_ready()
+
+    def wait_ready(self) -> None:
+        """Wait until every worker is built, note its pid, host and node (``on_change`` hears of them).
+
+        Raises what a worker's constructor raised (e.g. the env cannot be built: the error says why),
+        after stopping all the workers. Does nothing the second time.
+        """
+        refs, self._info_refs = self._info_refs, None
+        if refs is None:
+            return
+        try:
+            infos = self.backend.get(refs)
+        except BaseException:  # leave no actors behind
             self.shutdown()
             raise
         for slot, info in zip(self.slots, infos, strict=True):

@@ -9,6 +9,10 @@ Files in ``run_dir``: TensorBoard event files, ``checkpoints/``, ``videos/`` and
 (pid, host and Ray node of the learner and of every worker incarnation: what an operator, or the fault
 tests, kill; rewritten whenever a worker comes back).
 
+Start-up: on one node (local single-node mode, or a one-node cluster) the learner and the workers are
+created together and build side by side (processes, imports, algorithm, envs); on several nodes the learner
+is placed first and the workers after it. Either way ``workers.json`` is written once everything is up.
+
 Placement: the workers go where ``workers.placement`` says (Ray's ``SPREAD`` by default: over the nodes
 in turn), each with ``workers.cpus_per_worker`` CPUs and ``workers.resources``; the learner goes where its
 resources are (Ray's default strategy, with a GPU when ``train.device`` is ``cuda`` and the cluster has
@@ -131,19 +135,31 @@ class Run:
 
     # -- actors ------------------------------------------------------------------------------------
     def _start_actors(self) -> None:
+        """The learner and the workers; on one node they start together (see :meth:`_start_together`)."""
         cfg, setup = self.cfg, self.setup
         learner_cpus, learner_gpus = self._check_resources()
+        together = self._start_together()
         self.learner = self.backend.start_actor(Learner, setup.learner_spec, num_cpus=learner_cpus,
                                                 num_gpus=learner_gpus)
+        w = cfg.workers
+
+        def start_pool(wait: bool) -> WorkerPool:
+            return WorkerPool(setup.worker_spec, w.num_workers, w.max_restarts, w.cpus_per_worker,
+                              on_change=self._write_workers_file, backend=self.backend,
+                              spread=w.placement == "spread", resources=w.resources,
+                              keep_batch=self._keep_batch, wait=wait)
+
+        if together:
+            # the workers start their processes, import and build their envs while the learner builds
+            self.pool = start_pool(wait=False)
         self.learner_info = self.learner_get(self.learner.info.remote())
         self.learner_pid, self.learner_device = self.learner_info["pid"], self.learner_info["device"]
         if self.transfer is not None:
             self._apply_transfer()
-        w = cfg.workers
-        self.pool = WorkerPool(setup.worker_spec, w.num_workers, w.max_restarts, w.cpus_per_worker,
-                               on_change=self._write_workers_file, backend=self.backend,
-                               spread=w.placement == "spread", resources=w.resources,
-                               keep_batch=self._keep_batch)
+        if self.pool is None:
+            self.pool = start_pool(wait=True)
+        else:
+            self.pool.wait_ready()  # workers.json is written here, with the learner's pid in it
         if setup.resume_state is not None:
             self._restore(setup.resume_state)
         self.pool.set_levels(self.curriculum.levels())
@@ -175,6 +191,16 @@ class Run:
         if self.learner is not None:
             with contextlib.suppress(Exception):
                 self.backend.kill(self.learner)
+
+    def _start_together(self) -> bool:
+        """Whether the workers start while the learner builds, rather than after it: on one node.
+
+        Every actor's process start-up (Python, torch, the envs' imports) takes seconds; one node holds the
+        learner and all the workers at once (:meth:`_check_resources` gives the learner only what is left
+        after the workers), so none can wait for another. On several nodes the learner is placed first,
+        as it always was, so that a worker cannot take the room on the one node that suits the learner.
+        """
+        return len(self.backend.node_resources()) == 1
 
     def _check_resources(self) -> tuple[float, float]:
         """Learner CPU/GPU request; raise before any actor starts when the workers cannot fit."""

@@ -36,8 +36,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from curricula.base import Curriculum, EpisodeRecord, check_env_index
@@ -125,6 +123,12 @@ class LearningProgressCurriculum(Curriculum):
     # -- 3. the mixture
 
     def _fit(self) -> None:
+        # Imported here, not at the top: scikit-learn (with SciPy) costs ~1.2 CPU-s to import, and every
+        # process that builds a run (each rollout worker and the learner, via cluster.build) imports the
+        # curricula package, while only the driver's learning-progress curriculum ever fits a mixture.
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.mixture import GaussianMixture
+
         order = self._ordered()
         data = np.column_stack([self._params[order], self._alp[order]])
         random_state = int(self._rng.integers(2**31 - 1))
