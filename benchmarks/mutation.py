@@ -10,6 +10,8 @@ read the mutant: ``equivalent: ...`` or ``missing test: ...``, then the test tha
     python benchmarks/mutation.py --targets maths ddpg    # some of them
     python benchmarks/mutation.py --list                  # the targets and their tests
     python benchmarks/mutation.py --max-children 2 --out benchmarks/results/mutation.md
+    python benchmarks/mutation.py --workdir /tmp/mut --keep ...          # keep mutmut's results, then
+    python benchmarks/mutation.py --workdir /tmp/mut --keep --reuse ...  # rerun only the survivors
 
 The repository is never touched: mutmut works in the scratch folder (``--workdir``, default a temporary
 folder that is deleted afterwards unless ``--keep``).
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import re
 import shutil
@@ -91,26 +94,55 @@ def _mutmut(work: Path, *args: str, timeout: float | None = None) -> subprocess.
                           text=True, timeout=timeout)
 
 
-def run_target(name: str, target: Target, workdir: Path, max_children: int) -> dict:
-    work = workdir / name
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir(parents=True)
-    _prepare(work, target)
-    start = time.perf_counter()
-    run = _mutmut(work, "run", "--max-children", str(max_children))
-    seconds = time.perf_counter() - start
+def _statuses(work: Path) -> dict[str, str]:
     listing = _mutmut(work, "results", "--all", "true")
     statuses: dict[str, str] = {}
     for line in listing.stdout.splitlines():
         m = _STATUS.match(line)
         if m:
             statuses[m["name"]] = m["status"]
+    return statuses
+
+
+def _refresh_tests(work: Path) -> None:
+    """This checkout's tests into a kept scratch folder (and mutmut's copy of it), sources untouched."""
+    for dest in (work / "tests", work / "mutants" / "tests"):
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(REPO / "tests", dest, ignore=shutil.ignore_patterns("__pycache__"))
+
+
+def run_target(name: str, target: Target, workdir: Path, max_children: int, reuse: bool = False) -> dict:
+    """Mutate ``target`` and run its tests against every mutant. ``reuse``: the scratch folder of an
+    earlier run of the same sources is kept; only its surviving mutants run again, against this
+    checkout's tests (killed ones stay killed: tests are only ever added or tightened)."""
+    work = workdir / name
+    start = time.perf_counter()
+    if reuse and (work / "mutants").is_dir():
+        if (work / target.source).read_text() != (REPO / target.source).read_text():
+            raise SystemExit(f"--reuse: {work / target.source} differs from this checkout's; rerun in full")
+        _refresh_tests(work)
+        # mutmut forgets the other mutants' results when it runs a selection: keep them here
+        saved = work / "statuses.json"
+        before = json.loads(saved.read_text()) if saved.is_file() else _statuses(work)
+        alive = [m for m, status in before.items() if status in ("survived", "no tests")]
+        run = _mutmut(work, "run", "--max-children", str(max_children), *alive) if alive else None
+        now = _statuses(work)
+        statuses = {**before, **{m: now[m] for m in alive if m in now}}
+    else:
+        if work.exists():
+            shutil.rmtree(work)
+        work.mkdir(parents=True)
+        _prepare(work, target)
+        run = _mutmut(work, "run", "--max-children", str(max_children))
+        statuses = _statuses(work)
+    seconds = time.perf_counter() - start
+    (work / "statuses.json").write_text(json.dumps(statuses))
     survivors = {}
     for mutant, status in statuses.items():
         if status in ("survived", "no tests"):
             survivors[mutant] = _mutmut(work, "show", mutant).stdout.strip()
-    if run.returncode != 0 and not statuses:
+    if run is not None and run.returncode != 0 and not statuses:
         raise RuntimeError(f"mutmut run failed for {name}:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
     return {"name": name, "target": target, "statuses": statuses, "survivors": survivors, "seconds": seconds}
 
@@ -196,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workdir", type=Path, default=None,
                         help="scratch folder (default: a temporary one)")
     parser.add_argument("--keep", action="store_true", help="keep the scratch folder")
+    parser.add_argument("--reuse", action="store_true",
+                        help="with --workdir of an earlier --keep run: rerun only its survivors against "
+                             "this checkout's tests (sources must be unchanged)")
     parser.add_argument("--list", action="store_true", help="print the targets and exit")
     args = parser.parse_args(argv)
     if args.list:
@@ -207,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for name in args.targets:
             print(f"mutation: {name} ...", flush=True)
-            results.append(run_target(name, TARGETS[name], workdir, args.max_children))
+            results.append(run_target(name, TARGETS[name], workdir, args.max_children, args.reuse))
             survived = len(results[-1]["survivors"])
             print(f"mutation: {name}: {len(results[-1]['statuses'])} mutants, {survived} alive, "
                   f"{results[-1]['seconds'] / 60:.1f} min", flush=True)

@@ -306,18 +306,20 @@ def test_leaving_the_box_restarts_the_chain():
     assert e.exits_box[0] >= 5 and e.chains_started[0] == e.exits_box[0] + 1
 
 
-def test_gyration_check_stops_a_stuck_trajectory():
-    # States oscillating between two points are far more compact than a random walk: the check must fail.
+@pytest.mark.parametrize("obs_dtype", [np.float64, np.int64])
+def test_gyration_check_stops_a_stuck_trajectory(obs_dtype):
+    # States oscillating between two points are far more compact than a random walk: the check must fail,
+    # at the min_check_states-th state (integer observations count as floats).
     e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.01, persistence_length=0.1,
                                                                    epsilon=0.9, min_check_states=5,
                                                                    restart_prob=0.0), seed=0)
     e.reset(0)
     flags = []
     for t in range(30):
-        e.action(np.zeros((1, 2)), np.array([[float(t % 2), 0.0]]))
+        e.action(np.zeros((1, 2)), np.array([[t % 2, 0]], dtype=obs_dtype))
         flags.append(bool(e.exploring[0]))
     assert e.exits_gyration[0] == 1
-    assert all(flags[:4]) and not any(flags[5:])
+    assert flags == [True] * 4 + [False] * 26
 
 
 def test_gyration_check_lets_a_persistent_trajectory_continue():
@@ -338,6 +340,7 @@ def test_gyration_bounds_bracket_the_model_value():
     lo, hi = e.gyration_bounds(20, 1.0)
     model = chain_gyration_factor(19, e.bond_correlation)
     assert chain_gyration_factor(19, 0.0) < lo < model < hi
+    assert lo == pytest.approx((chain_gyration_factor(19, 0.0) + model) / 2)  # halfway for epsilon = 0.5
     assert hi == pytest.approx(2.0 * model)
     e1 = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.1, persistence_length=1.0,
                                                                     epsilon=1.0))
@@ -598,3 +601,338 @@ def test_uniform_warmup_then_inner_strategy_and_round_trip():
     e2 = make_exploration(cfg, 2, LOW8, HIGH8, seed=4)
     e2.load_state_dict(state)
     np.testing.assert_array_equal(e2.action(mid), after)
+
+
+# --- PolyRL: the exact rules behind the statistics (gaps found by mutation testing)
+def test_gyration_factor_range_of_the_bond_correlation():
+    with pytest.raises(ValueError, match="num_bonds"):
+        chain_gyration_factor(-1, 0.5)
+    for c in (-1.5, -1.0 - 1e-12, 1.0 + 1e-12, 1.5):
+        with pytest.raises(ValueError, match="bond_correlation"):
+            chain_gyration_factor(3, c)
+    # c = -1 is allowed: the bonds alternate, the N + 1 points sit on two sites one bond apart.
+    for n in (1, 2, 5, 6):
+        p = (n // 2 + 1) / (n + 1) if n % 2 == 0 else 0.5  # share of the points on the first site
+        assert chain_gyration_factor(n, -1.0) == pytest.approx(p * (1 - p))
+
+
+def test_effective_persistence_length_limits():
+    assert effective_persistence_length(0.1, 0.0, 0.0) == math.inf  # a rod: E[cos theta] = 1 exactly
+    assert effective_persistence_length(0.1, 2.0, 0.0) == 0.0  # bonds turn back on average
+    assert effective_persistence_length(0.1, 0.5, 40.0) == 0.0  # E[cos theta] underflows to 0 exactly
+
+
+@pytest.mark.parametrize("dim", [2, 3, 8])
+def test_rotation_uses_the_orthogonal_part_of_one_gaussian_draw(dim):
+    # The docstring's construction exactly: v from the first draw, result |h| (cos theta u + sin theta v).
+    rng = np.random.default_rng(dim)
+    for _ in range(20):
+        h, theta = rng.standard_normal(dim), rng.uniform(-math.pi, math.pi)
+        twin = copy.deepcopy(rng)
+        u = h / np.linalg.norm(h)
+        v = twin.standard_normal(dim)
+        v -= np.dot(v, u) * u
+        v /= np.linalg.norm(v)
+        expected = np.linalg.norm(h) * (math.cos(theta) * u + math.sin(theta) * v)
+        np.testing.assert_allclose(rotate_in_random_plane(h, theta, rng), expected, rtol=1e-12, atol=1e-15)
+        assert rng.random() == twin.random()  # one draw taken, no more
+
+
+@pytest.mark.parametrize("compensate", [False, True])
+def test_bond_correlation_is_the_realized_mean_cosine(compensate):
+    b, lp, sigma = 0.1, 1.0, 0.3
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=b, persistence_length=lp,
+                                                                   sigma=sigma, compensate_sigma=compensate))
+    realized = math.cos(e.theta_bar) * math.exp(-sigma**2 / 2)
+    assert e.bond_correlation == pytest.approx(realized, rel=1e-12)
+    assert e.bond_correlation == pytest.approx(math.exp(-b / lp if compensate else -b / lp - sigma**2 / 2),
+                                               rel=1e-12)
+    assert -b / math.log(e.bond_correlation) == pytest.approx(effective_persistence_length(b, e.theta_bar,
+                                                                                          sigma))
+
+
+def test_compensation_at_its_limit_is_a_straight_chain():
+    # sigma^2 / 2 = b / L_p exactly (0.03125), but exp(-b/L_p) exp(sigma^2/2) rounds to 1 + 2^-52.
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.125, persistence_length=4.0,
+                                                                   sigma=0.25, compensate_sigma=True))
+    assert e.theta_bar == 0.0
+    assert e.bond_correlation == pytest.approx(math.exp(-0.125 / 4.0))
+
+
+def test_policy_start_clips_the_policy_action_into_the_box():
+    # A chain starts at the policy action clipped to the box and walks from there (it does not leave at once).
+    n = 40
+    cfg = PolyRLConfig(bond_length=0.01, restart_prob=0.0)
+    e = PolyRLExploration(n, -np.ones(2), np.ones(2), cfg, seed=0)
+    for i in range(n):
+        e.reset(i)
+    pa = np.where(np.arange(n)[:, None] % 2 == 0, [[-5.0, 0.3]], [[0.2, 7.0]])
+    a0 = e.action(pa)
+    np.testing.assert_array_equal(a0, np.clip(pa, -1.0, 1.0))
+    a1 = e.action(pa)
+    walked = e.exploring
+    assert 10 < walked.sum() < n and e.exits_box.sum() == n - walked.sum()
+    np.testing.assert_allclose(np.linalg.norm(a1 - a0, axis=1)[walked], 0.01, rtol=1e-9)
+
+
+def test_uniform_start_draws_the_first_action_uniformly_in_the_box():
+    e = PolyRLExploration(1, -np.ones(4), np.ones(4), PolyRLConfig(start="uniform", restart_prob=0.0), seed=2)
+    a0 = []
+    for _ in range(500):
+        e.reset(0)
+        a0.append(e.action(np.full((1, 4), 0.5))[0])
+    a0 = np.array(a0)
+    assert np.all(np.abs(a0) < 1.0)
+    assert np.abs(a0.mean()) < 0.05 and a0.std() == pytest.approx(1 / math.sqrt(3), rel=0.05)
+    assert a0.min() < -0.99 and a0.max() > 0.99
+
+
+def test_max_chain_length_caps_the_chain_at_its_first_action_and_that_many_bonds():
+    e = PolyRLExploration(1, -np.ones(3), np.ones(3), PolyRLConfig(bond_length=0.01, max_chain_length=3,
+                                                                   restart_prob=0.0), seed=0)
+    e.reset(0)
+    pa = np.full((1, 3), 0.2)
+    flags = []
+    for _ in range(8):
+        a = e.action(pa)
+        flags.append(bool(e.exploring[0]))
+        if not flags[-1]:
+            np.testing.assert_allclose(a, pa)
+    assert flags == [True] * 4 + [False] * 4
+    assert e.chains_started[0] == 1 and e.exits_box[0] == 0
+
+
+def test_a_restart_after_leaving_the_box_leaves_the_other_envs_alone():
+    e = PolyRLExploration(2, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.5, persistence_length=100.0,
+                                                                   sigma=0.0, on_exit="restart",
+                                                                   restart_prob=0.0), seed=0)
+    e.reset(0)  # env 1 never starts an episode here: the policy keeps it
+    pa = np.array([[0.0, 0.0], [0.3, -0.4]])
+    for _ in range(30):
+        a = e.action(pa)
+        assert e.exploring.tolist() == [True, False]
+        np.testing.assert_allclose(a[1], pa[1])
+    assert e.exits_box[0] >= 3 and e.chains_started.tolist() == [e.exits_box[0] + 1, 0]
+
+
+def test_gyration_check_stops_a_chain_whose_state_does_not_move():
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.01, epsilon=1.0,
+                                                                   min_check_states=4, restart_prob=0.0))
+    e.reset(0)
+    flags = []
+    for _ in range(8):
+        e.action(np.zeros((1, 2)), np.array([[0.5, -2.0, 3.0]]))
+        flags.append(bool(e.exploring[0]))
+    assert flags == [True] * 3 + [False] * 5 and e.exits_gyration[0] == 1
+
+
+def _gyration_ok_of(e: PolyRLExploration, states: list[np.ndarray]) -> bool:
+    """The check recomputed from a chain's visited states, in the plain (non-running) form."""
+    x = np.array(states)
+    n = len(x)
+    step2 = np.sum(np.diff(x, axis=0) ** 2) / (n - 1)
+    if step2 <= 0.0:
+        return False
+    rg2 = np.mean(np.sum((x - x.mean(0)) ** 2, axis=1))
+    lower, upper = e.gyration_bounds(n, step2)
+    return lower <= rg2 <= upper
+
+
+def test_gyration_check_matches_the_visited_states_of_every_chain():
+    # States wander with a drift that changes every few steps, so the chains end by both bounds, by
+    # leaving the box (restart: the new chain starts at that step's state) and by chance; after every step
+    # the strategy's decision must be the one computed from the states of the current chain alone.
+    m = 3
+    cfg = PolyRLConfig(bond_length=0.3, persistence_length=0.3, sigma=0.1, epsilon=0.5, min_check_states=m,
+                       restart_prob=1.0, restart_decay=1.0, on_exit="restart")
+    e = PolyRLExploration(1, -np.ones(2), np.ones(2), cfg, seed=3)
+    rng = np.random.default_rng(0)
+    e.reset(0)
+    s, drift, states = np.full(3, 10.0), np.zeros(3), []
+    checks = fails = 0
+    lengths = set()
+    for t in range(600):
+        if t % 5 == 0:
+            drift = rng.standard_normal(3) * rng.uniform(0.0, 3.0)
+        s = s + drift + rng.standard_normal(3) * rng.uniform(0.1, 1.0)
+        was_in_chain, starts, exits = bool(e.in_chain[0]), e.chains_started[0], e.exits_gyration[0]
+        e.action(np.zeros((1, 2)), s[None])
+        failed = False
+        if was_in_chain:
+            visited = [*states, s]
+            if len(visited) >= m:
+                checks += 1
+                lengths.add(len(visited))
+                failed = not _gyration_ok_of(e, visited)
+                fails += failed
+            assert e.exits_gyration[0] - exits == failed, t
+            assert e.exploring[0] != failed
+        if e.chains_started[0] > starts:
+            states = [s]
+        elif was_in_chain and not failed:
+            states = visited
+    assert checks > 150 and 30 < fails < checks - 30 and len(lengths) > 4
+    assert e.exits_box[0] > 10 and e.exits_gyration[0] == fails
+
+
+def _persistent_chain_steps(e: PolyRLExploration, steps: int, s: np.ndarray):
+    """States that follow the chain (s_t = A_{t-1} + 5): the gyration check passes, but only with the
+    chain's own running statistics (a lost mean or last state ends it)."""
+    acts, flags = [], []
+    for _ in range(steps):
+        a = e.action(np.zeros((1, 4)), s)
+        s = a + 5.0
+        acts.append(a)
+        flags.append(e.exploring.copy())
+    return np.array(acts), np.array(flags), s
+
+
+def _persistent_chain():
+    cfg = PolyRLConfig(bond_length=0.002, persistence_length=0.02, sigma=0.1, epsilon=0.9, min_check_states=5,
+                       restart_prob=0.0)
+    return PolyRLExploration(1, -np.ones(4), np.ones(4), cfg, seed=1), cfg
+
+
+def test_state_dict_round_trip_in_the_middle_of_a_checked_chain():
+    e, cfg = _persistent_chain()
+    e.reset(0)
+    _, _, s = _persistent_chain_steps(e, 60, np.full((1, 4), 5.0))
+    assert e.in_chain[0] and e._s_n[0] > cfg.min_check_states
+    state = copy.deepcopy(e.state_dict())
+    cont_a, cont_f, _ = _persistent_chain_steps(e, 100, s)
+    assert cont_f.all() and e.exits_gyration[0] == 0
+    fresh = PolyRLExploration(1, -np.ones(4), np.ones(4), cfg, seed=99)
+    fresh.load_state_dict(state)
+    res_a, res_f, _ = _persistent_chain_steps(fresh, 100, s)
+    np.testing.assert_array_equal(res_a, cont_a)
+    np.testing.assert_array_equal(res_f, cont_f)
+
+
+def test_state_dict_round_trip_before_the_first_observation():
+    e, cfg = _persistent_chain()
+    e.reset(0)
+    state = copy.deepcopy(e.state_dict())  # no observation seen yet: nothing allocated
+    cont_a, cont_f, _ = _persistent_chain_steps(e, 40, np.full((1, 4), 5.0))
+    fresh = PolyRLExploration(1, -np.ones(4), np.ones(4), cfg, seed=99)
+    fresh.load_state_dict(state)
+    res_a, res_f, _ = _persistent_chain_steps(fresh, 40, np.full((1, 4), 5.0))
+    np.testing.assert_array_equal(res_a, cont_a)
+    np.testing.assert_array_equal(res_f, cont_f)
+
+
+def test_count_episodes_rejects_negative_counts_and_wrong_shapes():
+    e = PolyRLExploration(2, -np.ones(2), np.ones(2))
+    with pytest.raises(ValueError, match="counts"):
+        e.count_episodes([1, -1])
+    with pytest.raises(ValueError, match="counts"):
+        e.count_episodes([1, 2, 3])
+    e.count_episodes([0, 3])
+    assert e._episodes.tolist() == [0, 3]
+
+
+# --- the other strategies and the factory: gaps found by mutation testing
+@pytest.mark.parametrize("kind", ["gaussian", "ou", "polyrl"])
+def test_factory_passes_the_seed_to_every_kind(kind):
+    def actions(seed):
+        e = make_exploration(ExplorationConfig(kind=kind), 2, LOW8, HIGH8, seed=seed)
+        return _drive(e, 30)[0]
+
+    np.testing.assert_array_equal(actions(1), actions(1))
+    assert not np.array_equal(actions(1), actions(2))
+
+
+def test_factory_refuses_a_kind_it_does_not_build():
+    # ExplorationConfig refuses unknown kinds; this guards a kind added there but not in the factory.
+    cfg = ExplorationConfig()
+    object.__setattr__(cfg, "kind", "boltzmann")
+    message = r"^kind: 'boltzmann' is not one of 'none', 'gaussian', 'ou', 'polyrl'$"
+    with pytest.raises(ValueError, match=message):
+        make_exploration(cfg, 1, LOW8, HIGH8)
+
+
+def test_exploring_flags_say_whether_noise_was_added():
+    mid = np.tile((LOW8 + HIGH8) / 2, (2, 1))
+    quiet = [NoExploration(2, LOW8, HIGH8),
+             GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.0)),
+             OUExploration(2, LOW8, HIGH8, OUNoiseConfig(sigma=0.0))]
+    for e in quiet:
+        np.testing.assert_array_equal(e.action(mid), mid)
+        assert e.exploring.tolist() == [False, False], e.kind
+    for e in (GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.3)),
+              OUExploration(2, LOW8, HIGH8, OUNoiseConfig(sigma=0.3))):
+        assert not np.array_equal(e.action(mid), mid)
+        assert e.exploring.tolist() == [True, True], e.kind
+
+
+def test_ou_steps_from_the_env_streams():
+    # x_1 = sigma sqrt(dt) w_1, x_2 = (1 - theta dt) x_1 + sigma sqrt(dt) w_2, action = mid + half * x.
+    theta, sigma, dt, seed = 0.5, 0.2, 0.1, 5
+    e = OUExploration(2, LOW8, HIGH8, OUNoiseConfig(theta=theta, sigma=sigma, dt=dt), seed=seed)
+    mid, half = (LOW8 + HIGH8) / 2, (HIGH8 - LOW8) / 2
+    rngs = [np.random.default_rng(seeding.stream(seed, seeding.EXPLORATION, i)) for i in range(2)]
+    x = np.zeros((2, 8))
+    for _ in range(2):
+        w = np.stack([r.standard_normal(8) for r in rngs])
+        x = x - theta * x * dt + sigma * math.sqrt(dt) * w
+        np.testing.assert_allclose(e.action(np.tile(mid, (2, 1))), mid + half * x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(e.noise, x, rtol=1e-12)
+
+
+def test_uniform_warmup_checks_its_steps_and_flags_nothing():
+    inner = GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.3))
+    with pytest.raises(ValueError, match=r"^steps: -1 is outside \[0, "):
+        UniformWarmup(inner, -1)
+    with pytest.raises(ValueError, match=r"^steps: 2.0 is not an integer$"):
+        UniformWarmup(inner, 2.0)
+    mid = np.tile((LOW8 + HIGH8) / 2, (2, 1))
+    warm = UniformWarmup(inner, 3)
+    warm.action(mid)
+    assert warm.exploring.dtype == bool and warm.exploring.tolist() == [False, False]
+    none = UniformWarmup(GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.3)), 0)
+    twin = GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.3))
+    np.testing.assert_array_equal(none.action(mid), twin.action(mid))  # no warm-up at all
+    assert none.exploring.all()
+
+
+def test_uniform_warmup_hands_the_observations_to_the_inner_strategy():
+    # After the warm-up PolyRL must see the states: a stuck state ends its chain by the gyration check.
+    polyrl = PolyRLExploration(1, -np.ones(2), np.ones(2), PolyRLConfig(bond_length=0.01, min_check_states=4,
+                                                                        restart_prob=0.0))
+    warm = UniformWarmup(polyrl, 2)
+    warm.reset(0)
+    for _ in range(10):
+        warm.action(np.zeros((1, 2)), np.ones((1, 3)))
+    assert polyrl.exits_gyration[0] == 1 and not warm.exploring[0]
+
+
+def test_uniform_warmup_skip_calls_adds_to_the_calls_made():
+    warm = UniformWarmup(GaussianExploration(1, LOW8, HIGH8), 10)
+    mid = ((LOW8 + HIGH8) / 2)[None]
+    for _ in range(3):
+        warm.action(mid)
+    warm.skip_calls(0)
+    warm.skip_calls(-4)  # nothing to skip
+    assert warm.calls == 3
+    warm.skip_calls(5)
+    assert warm.calls == 8
+    for _ in range(2):
+        warm.action(mid)
+        assert not warm.exploring[0]
+    warm.action(mid)
+    assert warm.exploring[0]  # the 11th call is the inner strategy's
+
+
+def test_uniform_warmup_reseed_replaces_both_generators_reproducibly():
+    mid = np.tile((LOW8 + HIGH8) / 2, (2, 1))
+
+    def reseeded(entropy):
+        warm = UniformWarmup(GaussianExploration(2, LOW8, HIGH8, GaussianNoiseConfig(sigma=0.1)), 20, seed=0)
+        if entropy is not None:
+            warm.reseed(np.random.SeedSequence(entropy))
+        return np.array([warm.action(mid) for _ in range(40)])
+
+    first, again, other, plain = reseeded(5), reseeded(5), reseeded(6), reseeded(None)
+    np.testing.assert_array_equal(first, again)
+    for acts in (other, plain):
+        assert not np.any(first[:20] == acts[:20])  # the warm-up's draws
+        assert not np.any(first[20:] == acts[20:])  # the inner strategy's

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import pickle
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -223,3 +225,104 @@ def test_generic_freeze_for_actor_critic_modules_with_adam_and_polyak():
         assert torch.equal(before[n], after[n]), n
         assert torch.equal(dict(targets.named_parameters())[n], after[n]), n
     assert not torch.equal(before["actor.net.head.weight"], after["actor.net.head.weight"])
+
+
+# --- the helpers on their own (gaps found by mutation testing)
+def test_residual_network_reproduces_the_mlp_for_any_batch_shape():
+    m = MLP(5, 3, (8, 8))
+    r = transfer.residualize(copy.deepcopy(m))
+    with torch.no_grad():
+        for shape in ((5,), (4, 5), (2, 3, 5)):
+            x = torch.randn(*shape, generator=torch.Generator().manual_seed(len(shape)))
+            assert torch.allclose(r(x), m(x), atol=1e-6), shape
+
+
+def test_is_residual_state_reads_the_default_net_prefix():
+    policy = build_gaussian_policy(3, 1, NetConfig((8, 8)))
+    assert not transfer.is_residual_state(policy.state_dict())
+    policy.net = transfer.residualize(policy.net)
+    assert transfer.is_residual_state(policy.state_dict())
+    assert transfer.is_residual_state({"pi.net.head.weight": 0}, prefix="pi.net.")
+
+
+def test_layer_names_and_the_freeze_message_list_the_layers_that_own_parameters():
+    policy = build_gaussian_policy(3, 1, NetConfig((8, 8)))
+    assert transfer.layer_names(policy) == ["net.trunk.0", "net.trunk.2", "net.out", "log_std"]
+    policy.net = transfer.residualize(policy.net)
+    expected = ["net.trunk.0", "net.trunk.2", "net.head", "log_std"]
+    assert transfer.layer_names(policy) == expected
+    message = r"^freeze: layer name 'net.trunk.1' matches no parameter; available: "
+    with pytest.raises(ValueError, match=message + re.escape(str(expected)) + "$"):
+        transfer.freeze(policy, ["net.trunk.1"])
+
+
+def test_fix_normalizer_follows_an_explicit_request_or_the_frozen_layers():
+    norm = RunningMeanStd((3,))
+    for frozen, requested, expected in (([], True, True), (["pi.net.trunk.0.weight"], False, False),
+                                        (["pi.net.trunk.0.weight"], None, True), ([], None, False)):
+        transfer.fix_normalizer(norm, frozen, requested)
+        assert norm.frozen is expected, (frozen, requested)
+    transfer.fix_normalizer(None, ["x"], True)  # no normalizer: nothing to do
+
+
+def test_input_size_names_the_missing_key():
+    assert transfer.input_size({"net.trunk.0.weight": np.zeros((8, 3))}, "net.trunk.0.") == 3
+    message = r"^state has no 'net.trunk.0.weight'; keys: \['log_std', 'net.out.bias'\]$"
+    with pytest.raises(ValueError, match=message):
+        transfer.input_size({"net.out.bias": 0, "log_std": 0}, "net.trunk.0.")
+
+
+def test_to_tensor_state_converts_numpy_values_and_keeps_tensors():
+    t = torch.arange(3.0)
+    out = transfer.to_tensor_state({"w": np.ones((2, 2), np.float32), "b": t, "n": [1, 2]})
+    assert torch.equal(out["w"], torch.ones(2, 2)) and out["w"].dtype == torch.float32
+    assert out["b"] is t
+    assert torch.equal(out["n"], torch.tensor([1, 2]))
+
+
+def test_unwrap_undoes_only_dunder_tags_of_one_tensor():
+    t = torch.arange(2.0)
+    state = transfer.read_state({
+        "tagged": {"__climb_ndarray__": t},
+        "plain": {"weight": t},  # a one-parameter state dict stays a dict
+        "half": {"__weight": t},
+        "other": {"__tag__": 3},  # a tag of something else than a tensor stays as it is
+        "nested": [{"__x__": t}],
+    })
+    assert isinstance(state["tagged"], np.ndarray) and np.array_equal(state["tagged"], [0.0, 1.0])
+    assert set(state["plain"]) == {"weight"} and state["plain"]["weight"] is t
+    assert set(state["half"]) == {"__weight"} and state["other"] == {"__tag__": 3}
+    assert isinstance(state["nested"], list) and isinstance(state["nested"][0], np.ndarray)
+
+
+def test_read_state_takes_the_newest_checkpoint_of_a_run_directory(tmp_path):
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    for step in (100, 2000, 300):
+        torch.save({"step": step}, run / "checkpoints" / f"ckpt_{step:08d}.pt")
+    torch.save({"step": -1}, run / "ckpt_99999999.pt")  # the cluster layout wins over files beside it
+    assert transfer.read_state(run)["step"] == 2000
+    flat = tmp_path / "flat"
+    flat.mkdir()
+    for step in (5, 7, 6):
+        torch.save({"step": step}, flat / f"ckpt_{step:04d}.pt")
+    assert transfer.read_state(flat)["step"] == 7
+    empty = tmp_path / "empty"
+    (empty / "checkpoints").mkdir(parents=True)
+    message = f"^pretrained path {re.escape(repr(str(empty)))} is a directory without"
+    with pytest.raises(ValueError, match=message):
+        transfer.read_state(empty)
+    missing = tmp_path / "missing.pt"
+    with pytest.raises(ValueError, match=f"^pretrained path {re.escape(repr(str(missing)))} does not exist$"):
+        transfer.read_state(missing)
+
+
+class _Payload:
+    """Any class: unpickling it would run its module's code."""
+
+
+def test_read_state_refuses_pickled_objects(tmp_path):
+    path = tmp_path / "ckpt_1.pt"
+    torch.save({"algo": _Payload()}, path)
+    with pytest.raises(pickle.UnpicklingError):
+        transfer.read_state(path)

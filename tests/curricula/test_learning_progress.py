@@ -200,3 +200,74 @@ def test_a_state_of_other_ranges_or_another_kind_is_refused():
 def test_bad_config_is_refused_naming_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         LearningProgressConfig(**kwargs)
+
+
+def _cluster(rng, centre, n, competence):
+    """``n`` episodes of env 0 at levels near ``centre`` (option values), scored by ``competence()``."""
+    return [episode(0, {k: v + 0.01 * rng.standard_normal() for k, v in centre.items()},
+                    progress=competence()) for _ in range(n)]
+
+
+def test_episode_levels_are_recorded_in_the_unit_cube():
+    cur = make(ranges={"slope_deg": (10.0, 30.0)}, fit_every=100)
+    assert cur.value_bin == pytest.approx(2.0)  # (30 - 10) / 10
+    cur.update([episode(0, {"slope_deg": s}, progress=0.5) for s in (20.0, 40.0, 0.0, 15.0)], env_step=0)
+    assert cur.state_dict()["history"]["params"] == [[0.5], [1.0], [0.0], [0.25]]  # clipped to the cube
+
+
+def test_metrics_before_any_episode():
+    assert make().metrics() == {"mean_alp": 0.0, "components": 0.0, "fits": 0.0}
+
+
+@pytest.mark.parametrize("max_components", [1, 2])
+def test_the_fit_tries_one_to_max_components(max_components):
+    # Two far-apart clusters: two components fit them best, unless only one is allowed.
+    rng = np.random.default_rng(0)
+    cur = make(ranges={"a": (0.0, 1.0), "b": (0.0, 1.0)}, base={}, fit_every=80,
+               max_components=max_components)
+    cur.update(_cluster(rng, {"a": 0.2, "b": 0.2}, 40, lambda: float(rng.integers(2)))
+               + _cluster(rng, {"a": 0.8, "b": 0.8}, 40, lambda: 0.5), env_step=0)
+    assert cur.metrics()["components"] == max_components and cur.fits == 1
+
+
+def test_components_are_picked_by_their_mean_learning_progress():
+    # Competence jumps around at low b (large ALP) and is constant at high b (no ALP): with no random
+    # samples every level comes from the low-b component.
+    rng = np.random.default_rng(1)
+    cur = make(num_envs=50, ranges={"a": (0.0, 1.0), "b": (0.0, 1.0)}, base={}, fit_every=80,
+               random_fraction=0.0, max_components=2)
+    cur.update(_cluster(rng, {"a": 0.9, "b": 0.1}, 40, lambda: float(rng.integers(2)))
+               + _cluster(rng, {"a": 0.1, "b": 0.9}, 40, lambda: 0.5), env_step=0)
+    cur.update([episode(i, level, progress=0.5) for i, level in enumerate(cur.levels())], env_step=0)
+    bs = np.array([level["b"] for level in cur.levels()])
+    assert np.mean(bs < 0.5) > 0.9
+
+
+def test_a_mixture_without_learning_progress_samples_uniformly():
+    cur = make(num_envs=40, fit_every=40, random_fraction=0.0)
+    cur.update([episode(i, level, progress=0.5) for i, level in enumerate(cur.levels())], env_step=0)
+    assert cur.fits == 1 and cur.metrics()["mean_alp"] == 0.0
+    slopes = np.array([level["slope_deg"] for level in cur.levels()])
+    assert slopes.min() < 10.0 and slopes.max() > 35.0
+
+
+def test_random_fraction_one_samples_uniformly_after_a_fit():
+    def spread(random_fraction):
+        cur = make(num_envs=200, fit_every=200, random_fraction=random_fraction, seed=2)
+        run_all(cur, lambda level: 1.0 if in_band(level) else 0.0)
+        assert cur.fits == 1
+        return np.mean([not 15.0 <= level["slope_deg"] <= 35.0 for level in cur.levels()])
+
+    assert spread(1.0) > 0.45  # uniform: 25 / 45 of the range lies outside [15, 35]
+    assert spread(0.0) < 0.3
+
+
+def test_the_same_seed_gives_the_same_fits():
+    def played(seed):
+        cur = make(num_envs=10, fit_every=10, seed=seed)
+        for _ in range(4):
+            run_all(cur, lambda level: 1.0 if in_band(level) else 0.0)
+        return cur.state_dict()
+
+    assert played(0) == played(0)
+    assert played(0)["mixture"] != played(1)["mixture"]

@@ -53,11 +53,11 @@ def test_levels_handed_out_share_nothing(kind):
 def test_the_config_levels_are_not_shared_with_the_scheduler(kind):
     config = CONFIGS[kind]
     cur = make_curriculum(kind, config, 2, seed=0)
-    before = cur.level_for(0)
+    before, all_before = cur.level_for(0), cur.all_levels()
     source = (config.level if kind == "fixed" else config.base if kind == "learning_progress"
               else config.levels[0])
     source["heights"].append(7.0)
     try:
-        assert cur.level_for(0) == before
+        assert cur.level_for(0) == before and cur.all_levels() == all_before
     finally:
         source["heights"].pop()

@@ -92,3 +92,20 @@ def test_state_round_trip_is_exact():
 def test_bad_config_is_refused_naming_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ScheduleConfig(**kwargs)
+
+
+def test_interpolated_schedule_starts_at_its_first_level_and_bins_its_range():
+    cur = ScheduleCurriculum(ScheduleConfig(steps=(0, 10), levels=({"slope_deg": 10.0}, {"slope_deg": 30.0}),
+                                            interpolate=True), 1)
+    assert cur.level_for(0) == {"slope_deg": 10.0} and cur.state_dict()["env_step"] == 0
+    assert cur.value_bin == pytest.approx(2.0)  # (30 - 10) / 10
+
+
+@pytest.mark.parametrize("env_step", [-1, 5.5, True, "5"])
+def test_a_state_with_a_bad_env_step_is_refused(env_step):
+    cur = make()
+    state = {**cur.state_dict(), "env_step": env_step}
+    with pytest.raises(ValueError, match=r"^state: env_step .* is outside \[0, inf\)$"):
+        cur.load_state_dict(state)
+    cur.load_state_dict(make().state_dict())  # env_step 0 is a valid state
+    assert cur.env_step == 0 and cur.level_for(0) == LEVELS[0]

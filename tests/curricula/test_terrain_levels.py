@@ -142,3 +142,32 @@ def test_bad_update_is_refused_naming_the_field():
     with pytest.raises(ValueError, match=r"episodes\[1\].progress: 'far'"):
         cur.update([episode(0, LEVELS[0], progress=1.0), episode(1, LEVELS[0], progress="far")], 0)
     assert cur.indices == [0, 0, 0, 0]  # a bad batch changes nothing
+
+
+def test_promotions_and_demotions_count_the_moves():
+    cur = make(num_envs=1)
+    for progress, index in ((0.9, 1), (0.9, 2), (0.5, 2), (0.1, 1), (0.1, 0), (0.1, 0)):
+        run(cur, 0, progress=progress)
+        assert cur.indices == [index]
+    assert (cur.promotions, cur.demotions, cur.wraps) == (2, 2, 0)
+
+
+def test_progress_at_demote_progress_holds_the_level():
+    cur = make(num_envs=1, demote_progress=0.2)
+    run(cur, 0, progress=0.9)
+    run(cur, 0, progress=0.2)
+    assert cur.indices == [1]
+
+
+def test_the_level_below_the_top_promotes_to_the_top():
+    cur = make(num_envs=1)
+    for _ in range(3):
+        run(cur, 0, progress=1.0)
+    assert cur.indices == [3] and cur.wraps == 0
+    assert cur.metrics() == {"mean_level_index": 3.0, "top_fraction": 1.0, "wraps": 0.0}
+
+
+def test_a_stale_episode_first_in_a_batch_does_not_hide_the_others():
+    cur = make(num_envs=2)
+    cur.update([episode(0, LEVELS[2], progress=1.0), episode(1, LEVELS[0], progress=1.0)], env_step=0)
+    assert cur.indices == [0, 1]

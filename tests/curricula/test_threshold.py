@@ -164,3 +164,39 @@ def test_bad_config_is_refused_naming_the_field(kwargs, match):
 def test_bad_update_is_refused_naming_the_field(episodes, env_step, match):
     with pytest.raises(ValueError, match=match):
         make().update(episodes, env_step)
+
+
+def test_promotions_and_demotions_count_the_moves():
+    cur = make(window=1, promote=0.5, demote=0.2)
+    for progress, index in ((0.9, 1), (0.9, 2), (0.9, 2), (0.1, 1), (0.1, 0), (0.1, 0)):
+        cur.update(at(cur, progress, 1), env_step=0)
+        assert cur.index == index
+    assert (cur.promotions, cur.demotions) == (2, 2)  # held at the top and at the bottom: no move
+
+
+def test_the_window_mean_is_compared_with_demote_strictly():
+    cur = make(window=2, promote=0.8, demote=0.5)
+    cur.update(at(cur, 0.9, 2), env_step=0)
+    assert cur.index == 1
+    cur.update(at(cur, 0.25, 1) + at(cur, 0.75, 1), env_step=0)
+    assert cur.index == 1 and cur.demotions == 0  # mean 0.5 is not below 0.5
+    cur.update(at(cur, 0.2, 1), env_step=0)
+    assert cur.index == 0  # (0.75, 0.2)
+
+
+def test_a_stale_episode_first_in_a_batch_does_not_hide_the_others():
+    cur = make(window=2, promote=0.5)
+    stale = episode(0, LEVELS[1], progress=0.0)
+    cur.update([stale, *at(cur, 0.9, 2)], env_step=0)
+    assert cur.index == 1
+
+
+def test_a_loaded_window_keeps_its_length():
+    a = make(window=3, promote=0.5)
+    a.update(at(a, 1.0, 1) + at(a, 0.0, 1), env_step=0)
+    b = make(window=3, promote=0.5)
+    b.load_state_dict(copy.deepcopy(a.state_dict()))
+    for cur in (a, b):
+        cur.update(at(cur, 0.0, 1), env_step=0)  # (1, 0, 0): stays
+        cur.update(at(cur, 1.0, 2), env_step=0)  # (0, 0, 1) then (0, 1, 1): promoted
+    assert a.index == b.index == 1 and b.state_dict() == a.state_dict()
