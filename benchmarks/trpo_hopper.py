@@ -253,6 +253,7 @@ def summarize(results: list[dict], args) -> str:
         *[
             f"  - {r['impl']} seed {r['seed']}: `{r.get('command', '?')}` ({r.get('started', '?')} -> "
             f"{r.get('finished', '?')}, load {r.get('loadavg', '?')})"
+            + (f"; {r['note']}" if r.get("note") else "")
             for r in results
         ],
         f"- report rebuilt {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')} UTC at git commit {commit}",
