@@ -93,6 +93,18 @@ def ceiling(args) -> dict:
     return {"steps": steps, "loop_s": max(times), "sps": steps / max(times)}
 
 
+def iteration_scalars(run_dir: Path) -> dict:
+    """Per-iteration env steps/s and learner seconds from the run's TensorBoard file."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir))
+    acc.Reload()
+    tags = acc.Tags()["scalars"]
+    return {key: [e.value for e in acc.Scalars(tag)] if tag in tags else []
+            for key, tag in (("iter_sps", "perf/env_steps_per_sec"),
+                             ("iter_learner_s", "perf/learner_update_sec"), ("iter_s", "perf/iteration_sec"))}
+
+
 # ------------------------------------------------------------------------------------------------
 # RLlib PPO (optional, another Python)
 # ------------------------------------------------------------------------------------------------
@@ -112,7 +124,7 @@ algo.train()  # first iteration: start-up, excluded
 t0 = time.perf_counter(); steps = 0
 for _ in range(iters):
     r = algo.train()
-    steps += r["env_runners"]["num_env_steps_sampled"]
+    steps += int(r["env_runners"]["num_env_steps_sampled"])
 print("RESULT " + json.dumps({"steps": steps, "loop_s": time.perf_counter() - t0}))
 '''
 
@@ -168,6 +180,7 @@ def main() -> None:
                     r = ceiling(args)
                 elif arm == "ours-trpo":
                     r = ours("trpo", args, Path(tmp) / f"r{rnd}", 1)
+                    r.update(iteration_scalars(Path(tmp) / f"r{rnd}" / "ours_trpo_1"))
                 elif arm == "sb3-trpo":
                     sb3_steps = args.trpo_batch * args.sb3_trpo_iterations
                     sb3_args = argparse.Namespace(**{**vars(args), "trpo_steps": sb3_steps})
@@ -186,6 +199,8 @@ def main() -> None:
                 runs[arm].append(r)
                 print(f"round {rnd} {arm}: {r['sps']:.0f} env steps/s", flush=True)
     after = machine()
+    raw = Path(args.out).with_suffix(".json")
+    raw.write_text(json.dumps({"argv": sys.argv[1:], "runs": runs}, default=float, indent=1))
     write_report(args.out, report(args, arms, runs, before, after))
 
 
@@ -218,8 +233,9 @@ def report(args, arms, runs, before, after) -> list[str]:
         "A row gives the median env steps/s over rounds and the median over rounds of its ratio to the "
         "ceiling measured in the same round.",
         "",
-        "| arm | env steps per run | env steps/s (median) | vs ceiling | every round (steps/s) |",
-        "|---|---:|---:|---:|---|",
+        "| arm | env steps per run | env steps/s (median) | vs ceiling | every round (steps/s) "
+        "| every round vs its ceiling |",
+        "|---|---:|---:|---:|---|---|",
     ]
     ratios: dict[str, float] = {}
     for arm in arms:
@@ -228,7 +244,8 @@ def report(args, arms, runs, before, after) -> list[str]:
         vs = [r["sps"] / ceil[r["round"]] for r in rs if r["round"] in ceil]
         ratios[arm] = statistics.median(vs) if vs else float("nan")
         lines.append(f"| {labels[arm]} | {rs[0]['steps']} | {med:.0f} | {ratios[arm]:.2f} | "
-                     + ", ".join(f"{r['sps']:.0f}" for r in rs) + " |")
+                     + ", ".join(f"{r['sps']:.0f}" for r in rs) + " | "
+                     + ", ".join(f"{v:.2f}" for v in vs) + " |")
     if "ours-trpo" in runs:
         rs = runs["ours-trpo"]
         share = [r["learner_cpu_s"] / r["cpu_s"] for r in rs if r.get("cpu_s")]
@@ -251,12 +268,31 @@ def report(args, arms, runs, before, after) -> list[str]:
             f"**{'met' if statistics.median(share) <= GOAL_LEARNER_CPU else 'NOT met'}**); "
             f"{statistics.median(per_it):.2f} learner CPU s per {args.trpo_batch}-step iteration",
         ]
+        lines += [
+            "",
+            "Per iteration of each run (from its TensorBoard file: `perf/env_steps_per_sec`, "
+            "`perf/learner_update_sec` = the policy step plus the value fit that overlapped the collection, "
+            "`perf/iteration_sec`). The first iteration has no value fit beside its collection:",
+            "",
+            *[f"- round {r['round']}: steps/s " + ", ".join(f"{v:.0f}" for v in r.get("iter_sps", []))
+              + "; learner s " + ", ".join(f"{v:.2f}" for v in r.get("iter_learner_s", []))
+              + "; iteration s " + ", ".join(f"{v:.2f}" for v in r.get("iter_s", [])) for r in rs],
+        ]
         if "sb3-trpo" in ratios:
             lines.append(f"- ours TRPO / sb3-contrib TRPO: {ratios['ours-trpo'] / ratios['sb3-trpo']:.2f}x")
     if "ours-ddpg" in ratios and "sb3-ddpg" in ratios:
         lines.append(f"- ours DDPG / SB3 DDPG: {ratios['ours-ddpg'] / ratios['sb3-ddpg']:.2f}x "
                      "(both are bound by one gradient step per env step; see "
                      "benchmarks/results/learner_step.md)")
+    if any(a.startswith("rllib") for a in arms):
+        ver = subprocess.run([args.rllib_python, "-c", "import ray, gymnasium; print(ray.__version__, "
+                              "gymnasium.__version__)"], capture_output=True, text=True).stdout.split()
+        lines += ["", f"RLlib arms: `{args.rllib_python}` with ray {ver[0] if ver else '?'} and gymnasium "
+                  f"{ver[1] if len(ver) > 1 else '?'}, a venv of its own made with `python -m venv V; "
+                  "V/bin/pip install torch==2.13.0 'ray[rllib]==2.61.*' imageio mujoco==4.0.1; "
+                  "V/bin/pip install --no-deps gymnasium==1.4.0; V/bin/pip check` (RLlib pins an older "
+                  "gymnasium); PPO on the new API stack, 64-64 tanh, the first `train()` (its start-up) "
+                  f"excluded, then {args.rllib_iters} iterations timed."]
     over = ", ".join(f"{k}={v}" for k, v in args.trpo_overrides.items()) or "none"
     lines += [
         "",

@@ -265,7 +265,9 @@ def summarize(results: list[dict], args) -> str:
         f"n_steps/iteration={args.n_steps} ({args.envs} env{'s' if args.envs > 1 else ''}), "
         f"64-64 tanh pi and vf, gamma 0.99, lambda 0.95, max_kl 0.01, damping 0.1, cg_iters {args.cg_iters}, "
         f"critic epochs {args.critic_epochs} x minibatch 128 Adam lr 1e-3; sb3 VecNormalize(obs, "
-        f"reward={args.sb3_norm_reward}); ours obs normalization + standardized value targets",
+        f"reward={args.sb3_norm_reward}); ours obs normalization + standardized value targets; 'ours' "
+        "without brackets: the matched settings fisher_max_samples=0 (the whole batch), value_holdout=0; "
+        "ours[field=value]: those fields changed (--ours-set)",
         f"- evaluation: deterministic, {args.eval_episodes} episodes, every {args.eval_every} iterations "
         f"({args.eval_every * args.n_steps} steps); eval time excluded from training wall time",
         "",

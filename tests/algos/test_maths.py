@@ -103,8 +103,8 @@ def test_gauss_newton_product_skips_outputs_without_grad_and_unreached_params():
     jac = torch.tensor([1.0, 2.0, 1.0, 0.0, 0.0, 0.0], dtype=torch.float64)
     assert torch.allclose(gn(v), 3.0 * jac * torch.dot(jac, v) + 0.5 * v)
     nothing = gauss_newton_product((frozen,), (1.0,), [unused], 0.5)
-    ones = torch.ones(3, dtype=torch.float64)
-    assert torch.equal(nothing(ones), 0.5 * ones)
+    w = torch.tensor([1.0, -2.0, 4.0], dtype=torch.float64)
+    assert torch.equal(nothing(w), 0.5 * w)
 
 
 def test_fisher_also_matches_score_outer_product_monte_carlo():
