@@ -113,9 +113,9 @@ def main() -> None:
         "",
         f"Command: `{command.strip()}`",
         "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={before['nproc']}, "
-        f"CPU: {before['cpu']}; torch {before['torch']}, 1 thread. Load before {fmt_load(before)}, after "
-        f"{fmt_load(after)}.",
+        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; "
+        f"machine: nproc={before['nproc']}, CPU: {before['cpu']}; torch {before['torch']}, 1 thread. "
+        f"Load before {fmt_load(before)}, after {fmt_load(after)}.",
         "",
         f"{args.batches} consecutive batches of {b} steps ({args.envs} envs x {args.steps}) on "
         f"`{env_id}` ({kwargs}) with the headline run's policy; each setting fits the run's value net on "
