@@ -47,7 +47,8 @@ class Target:
 
 TARGETS: dict[str, Target] = {
     "maths": Target("algos/maths.py", ("tests/algos/test_maths.py", "tests/algos/test_update_paths.py")),
-    "trpo": Target("algos/trpo.py", ("tests/algos/test_trpo.py", "tests/algos/test_update_paths.py",
+    "trpo": Target("algos/trpo.py", ("tests/algos/test_trpo.py", "tests/algos/test_trpo_paths.py",
+                                     "tests/algos/test_update_paths.py",
                                      "tests/algos/test_trpo_vs_sb3.py", "tests/algos/test_transfer.py",
                                      "tests/algos/test_algorithm_protocol.py")),
     "ddpg": Target("algos/ddpg.py", ("tests/algos/test_ddpg.py", "tests/algos/test_update_paths.py",
