@@ -297,7 +297,10 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_130(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     log_path = tmp_path / "train.log"
     with open(log_path, "w") as log:  # a file, not a pipe: a full pipe would block the run
-        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+        # A suite started in the background (`cmd &`, CI runners) inherits an *ignored* SIGINT, and Python
+        # keeps an ignored SIGINT ignored: the child gets the default back, so it installs its Ctrl-C handler.
+        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         try:
             deadline = time.monotonic() + 150
             while time.monotonic() < deadline and proc.poll() is None:
