@@ -62,17 +62,23 @@ def case_ant_init(args) -> tuple[TRPO, list]:
     return algo, [lambda: gym.make("Ant-v5")] * args.envs
 
 
-def case_grooved_trained(args) -> tuple[TRPO, list]:
+def headline_learner(envs: int):
+    """The committed headline run's learner (its config, weights, normalizers) and ``envs`` factories of
+    its env: ``(algo, run config, env factories)``."""
     run_cfg = load_config(HEADLINE / "config.yaml")
-    env_id, kwargs = run_cfg.env.id, dict(run_cfg.env.kwargs)
+    env_id, kwargs, steps = run_cfg.env.id, dict(run_cfg.env.kwargs), run_cfg.env.max_episode_steps
     env = gym.make(env_id, **kwargs)
-    cfg = dataclasses.replace(run_cfg.algo.config, fisher_max_samples=0)
     algo = TRPO(env.observation_space.shape[0], env.action_space.shape[0], env.action_space.low,
-                env.action_space.high, cfg, seed=0)
+                env.action_space.high, run_cfg.algo.config, seed=0)
     env.close()
     algo.load_state_dict(load_checkpoint(HEADLINE)["learner"]["algo"])
-    steps = run_cfg.env.max_episode_steps
-    return algo, [lambda: gym.make(env_id, max_episode_steps=steps, **kwargs)] * args.envs
+    return algo, run_cfg, [lambda: gym.make(env_id, max_episode_steps=steps, **kwargs)] * envs
+
+
+def case_grooved_trained(args) -> tuple[TRPO, list]:
+    algo, _, fns = headline_learner(args.envs)
+    algo.config = dataclasses.replace(algo.config, fisher_max_samples=0)
+    return algo, fns
 
 
 CASES = {"ant-init": case_ant_init, "grooved-trained": case_grooved_trained}

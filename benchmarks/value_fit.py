@@ -28,7 +28,6 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
 import torch  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -37,16 +36,14 @@ for p in (str(ROOT), str(HERE)):
     if p not in sys.path:
         sys.path.insert(0, p)
 
+from fisher_subsample import headline_learner  # noqa: E402  (benchmarks/fisher_subsample.py)
 from machine import fmt_load, machine, write_report  # noqa: E402
 
 import climb  # noqa: E402,F401  (registers the climb envs)
 from algos.collector import Collector  # noqa: E402
 from algos.maths import explained_variance  # noqa: E402
 from algos.trpo import TRPO  # noqa: E402
-from cluster.checkpoint import load_checkpoint  # noqa: E402
-from cluster.config import load_config  # noqa: E402
 
-HEADLINE = ROOT / "benchmarks" / "results" / "grooved_headline" / "curriculum"
 SETTINGS = [  # (value_epochs, value_minibatch_size, value_holdout)
     (10, 128, 0.0), (10, 256, 0.0), (10, 512, 0.0), (5, 512, 0.0), (10, 1024, 0.0), (3, 128, 0.0),
     (10, 128, 0.1), (10, 512, 0.1),
@@ -71,15 +68,9 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     before = machine()
-    cfg = load_config(HEADLINE / "config.yaml")
-    env_id, kwargs, limit = cfg.env.id, dict(cfg.env.kwargs), cfg.env.max_episode_steps
-    env = gym.make(env_id, **kwargs)
-    base = TRPO(env.observation_space.shape[0], env.action_space.shape[0], env.action_space.low,
-                env.action_space.high, cfg.algo.config, seed=0)
-    env.close()
-    base.load_state_dict(load_checkpoint(HEADLINE)["learner"]["algo"])
-    col = Collector([lambda: gym.make(env_id, max_episode_steps=limit, **kwargs)] * args.envs,
-                    base.make_policy(), seed=3)
+    base, cfg, fns = headline_learner(args.envs)
+    env_id, kwargs = cfg.env.id, dict(cfg.env.kwargs)
+    col = Collector(fns, base.make_policy(), seed=3)
     col.collect(64)
     batches = [col.collect(args.steps)[0] for _ in range(args.batches)]
     col.close()
