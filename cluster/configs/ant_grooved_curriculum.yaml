@@ -1,12 +1,16 @@
 # The headline experiment's curriculum arm: TRPO on the grooved slope (the thesis' footholds, section 4.8),
 # every env on its own slope (`terrain_levels`, legged_gym's terrain curriculum): an env whose episode got
-# 30% of the way up the course goes one level steeper, one that fell short of 10% one level easier, and an
-# env past 45 degrees goes back to a random slope so that the easier ones are not forgotten. The goal: the
-# deterministic policy reaches the top of 36 degrees (and 45, which the thesis never reached) within 10M
-# env steps. The arms to compare it with, same budget and seed:
+# half of the way up the course goes one level steeper, one that fell short of 15% one level easier, and an
+# env past 45 degrees goes back to a random slope so that the easier ones are not forgotten. An episode ends
+# when the Ant has not made 0.1 m of progress for 100 steps (5 s; `stall_steps`), so that standing still at
+# the foot of the slope does not pay (what the first 10M run, without it, learned). The goal: the
+# deterministic policy reaches the top of 36 degrees (and 45, which the thesis never reached) within 10M env
+# steps. The arms to compare it with, same budget and seed:
 #   climb train configs/ant_grooved_curriculum.yaml --set curriculum.kind=fixed \
 #       --set curriculum.fixed.level="{slope_deg: 36.0, start_x: 2.0}"           # no curriculum
 #   climb train configs/ant_multislope_trpo.yaml --set train.total_steps=10000000  # the thesis' course
+# The first 10M run: --set env.kwargs.stall_steps=0 --set curriculum.terrain_levels.promote_progress=0.3
+#   --set curriculum.terrain_levels.demote_progress=0.1
 # Every episode starts 1 m before the slope (start_x). Eval: each level, eval/max_level_climbed.
 name: ant_grooved_curriculum
 
@@ -15,6 +19,7 @@ env:
   kwargs:
     course: grooved-18      # 3 m flat, 8 m grooved slope, 2 m flat; the curriculum sets the angle
     reward_mode: climb
+    stall_steps: 100        # 0.1 m of progress (stall_distance) within 100 steps, or the episode ends
   max_episode_steps: 1000
 
 algo:
@@ -55,6 +60,6 @@ curriculum:
       - {slope_deg: 36.0, start_x: 2.0}
       - {slope_deg: 40.0, start_x: 2.0}
       - {slope_deg: 45.0, start_x: 2.0}
-    promote_progress: 0.3
-    demote_progress: 0.1
+    promote_progress: 0.5
+    demote_progress: 0.15
     initial_levels: 2
