@@ -49,6 +49,20 @@ def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, f
     return out
 
 
+def wall_minutes(run_dir: Path, until: int | None) -> float:
+    """Minutes the run was writing, summed over its event files (one per start or resume), so that the
+    time between a run and its resume does not count."""
+    total, found = 0.0, False
+    for path in sorted(run_dir.glob("events.out.tfevents.*")):
+        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+        acc.Reload()
+        walls = [e.wall_time for tag in acc.Tags().get("scalars", []) for e in acc.Scalars(tag)
+                 if until is None or e.step <= until]
+        if walls:
+            total, found = total + max(walls) - min(walls), True
+    return total / 60 if found else math.nan
+
+
 def _last(scalars, tag) -> float:
     points = scalars.get(tag)
     return points[-1][1] if points else math.nan
@@ -72,13 +86,17 @@ def fixed_level_value(run_dir: Path) -> float | None:
     return float(value) if isinstance(value, int | float) else None
 
 
-def summary(label: str, scalars, level: float | None, fixed: float | None = None) -> dict[str, float | str]:
+def summary(label: str, scalars, level: float | None, fixed: float | None = None,
+            wall: float | None = None) -> dict[str, float | str]:
+    """One table row; ``wall``: the run's minutes (:func:`wall_minutes`), else the span of its points."""
     steps = [s for points in scalars.values() for s, _, _ in points]
     walls = [w for points in scalars.values() for _, _, w in points]
+    if wall is None:
+        wall = (max(walls) - min(walls)) / 60 if walls else math.nan
     row: dict[str, float | str] = {
         "arm": label,
         "env steps": max(steps) if steps else 0,
-        "wall min": (max(walls) - min(walls)) / 60 if walls else math.nan,
+        "wall min": wall,
         "eval: return (last / best)": (_last(scalars, tags.EVAL_RETURN), _best(scalars, tags.EVAL_RETURN)),
         "eval: highest level climbed (last / best)": (_last(scalars, tags.EVAL_MAX_LEVEL_CLIMBED),
                                                       _best(scalars, tags.EVAL_MAX_LEVEL_CLIMBED)),
@@ -210,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             parser.error(f"--run {item!r}: expected LABEL=RUN_DIR")
         runs[label], paths[label] = load(Path(path), args.until), Path(path)
-    rows = [summary(label, scalars, args.level, fixed_level_value(paths[label]))
+    rows = [summary(label, scalars, args.level, fixed_level_value(paths[label]),
+                    wall_minutes(paths[label], args.until))
             for label, scalars in runs.items()]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/compare_runs.py " + " ".join(

@@ -3,14 +3,16 @@
 # half of the way up the course goes one level steeper, one that fell short of 15% one level easier, and an
 # env past 45 degrees goes back to a random slope so that the easier ones are not forgotten. An episode ends
 # when the Ant has not made 0.1 m of progress for 100 steps (5 s; `stall_steps`), so that standing still at
-# the foot of the slope does not pay (what the first 10M run, without it, learned). The goal: the
+# the foot of the slope does not pay (what the first 10M run, without it, learned). The policy starts with
+# a standard deviation of 0.37 (init_log_std -1): at 1.0 the flailing Ant ended its episodes
+# within 20-35 steps and took 3M steps to make them longer (the second 10M run). The goal: the
 # deterministic policy reaches the top of 36 degrees (and 45, which the thesis never reached) within 10M env
 # steps. The arms to compare it with, same budget and seed:
 #   climb train configs/ant_grooved_curriculum.yaml --set curriculum.kind=fixed \
 #       --set curriculum.fixed.level="{slope_deg: 36.0, start_x: 2.0}"           # no curriculum
 #   climb train configs/ant_multislope_trpo.yaml --set train.total_steps=10000000  # the thesis' course
-# The first 10M run: --set env.kwargs.stall_steps=0 --set curriculum.terrain_levels.promote_progress=0.3
-#   --set curriculum.terrain_levels.demote_progress=0.1
+# The second 10M run: --set algo.init_log_std=0.0; the first: that, and --set env.kwargs.stall_steps=0
+#   --set curriculum.terrain_levels.promote_progress=0.3 --set curriculum.terrain_levels.demote_progress=0.1
 # Every episode starts 1 m before the slope (start_x). Eval: each level, eval/max_level_climbed.
 name: ant_grooved_curriculum
 
@@ -25,6 +27,7 @@ env:
 algo:
   name: trpo
   max_kl: 0.01
+  init_log_std: -1.0      # policy std 0.37 at the start (the TRPO default, 0.0, is std 1)
   policy_net: {hidden_sizes: [64, 64], activation: tanh}
   value_net: {hidden_sizes: [64, 64], activation: tanh}
   value_minibatch_size: 256

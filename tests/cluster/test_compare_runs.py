@@ -1,0 +1,41 @@
+"""benchmarks/compare_runs.py on real event files: a resumed run's wall time leaves out the gap."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+from torch.utils.tensorboard import SummaryWriter
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("compare_runs", ROOT / "benchmarks" / "compare_runs.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["compare_runs"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _segment(run: Path, steps: range, start: float) -> None:
+    """One event file (one start or resume of a run) with a point every 60 s from ``start``."""
+    writer = SummaryWriter(str(run), filename_suffix=f".{int(start)}")
+    for i, step in enumerate(steps):
+        writer.add_scalar("charts/episodic_return", float(step), step, walltime=start + 60.0 * i)
+    writer.close()
+
+
+def test_wall_minutes_sums_the_segments_of_a_resumed_run(tmp_path):
+    mod = _module()
+    now = time.time()
+    _segment(tmp_path, range(0, 1100, 100), now)                  # 10 minutes of points
+    _segment(tmp_path, range(1100, 1600, 100), now + 3600.0)      # resumed an hour later: 4 minutes
+    assert len(list(tmp_path.glob("events.out.tfevents.*"))) == 2
+    assert abs(mod.wall_minutes(tmp_path, None) - 14.0) < 1e-6
+    assert abs(mod.wall_minutes(tmp_path, 1000) - 10.0) < 1e-6   # cut at a step: the second file drops out
+    row = mod.summary("run", mod.load(tmp_path, None), None, None, mod.wall_minutes(tmp_path, None))
+    assert abs(row["wall min"] - 14.0) < 1e-6 and row["env steps"] == 1500
+    assert abs(mod.summary("run", mod.load(tmp_path, None), None)["wall min"] - 64.0) < 1e-6  # the span, gap included
