@@ -514,13 +514,13 @@ class DDPG:
         actor_state = st["actor"]
         pre_obs, pre_act = _actor_io_sizes(actor_state)
         check_io_sizes("DDPG.load_pretrained (actor)", pre_obs, self.obs_dim, pre_act, self.act_dim)
-        loaded = [("actor", self.actor, actor_state)]
+        loaded = [(self.actor, actor_state)]
         if load_critic:
             critic_state = st["critic"]
             c_obs, c_act = _critic_io_sizes(critic_state, self.critic.action_layer, self.act_dim)
             check_io_sizes("DDPG.load_pretrained (critic)", c_obs, self.obs_dim, c_act, self.act_dim)
-            loaded.append(("critic", self.critic, critic_state))
-        for _, module, state in loaded:
+            loaded.append((self.critic, critic_state))
+        for module, state in loaded:
             pre_res = is_residual_state(state)
             if pre_res:
                 module.net = residualize(module.net)
