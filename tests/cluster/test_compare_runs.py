@@ -38,4 +38,5 @@ def test_wall_minutes_sums_the_segments_of_a_resumed_run(tmp_path):
     assert abs(mod.wall_minutes(tmp_path, 1000) - 10.0) < 1e-6   # cut at a step: the second file drops out
     row = mod.summary("run", mod.load(tmp_path, None), None, None, mod.wall_minutes(tmp_path, None))
     assert abs(row["wall min"] - 14.0) < 1e-6 and row["env steps"] == 1500
-    assert abs(mod.summary("run", mod.load(tmp_path, None), None)["wall min"] - 64.0) < 1e-6  # the span, gap included
+    span = mod.summary("run", mod.load(tmp_path, None), None)["wall min"]
+    assert abs(span - 64.0) < 1e-6  # without wall_minutes: the span of the points, the gap included
