@@ -37,7 +37,8 @@ from cluster import tags  # noqa: E402
 
 
 def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:
-    """``{tag: [(step, value, wall_time), ...]}`` of every scalar up to env step ``until``."""
+    """``{tag: [(step, value, wall_time), ...]}`` of every scalar up to env step ``until`` (a run folder,
+    or one event file)."""
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     acc.Reload()
     out = {}
@@ -52,15 +53,12 @@ def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, f
 def wall_minutes(run_dir: Path, until: int | None) -> float:
     """Minutes the run was writing, summed over its event files (one per start or resume), so that the
     time between a run and its resume does not count."""
-    total, found = 0.0, False
+    spans = []
     for path in sorted(run_dir.glob("events.out.tfevents.*")):
-        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
-        acc.Reload()
-        walls = [e.wall_time for tag in acc.Tags().get("scalars", []) for e in acc.Scalars(tag)
-                 if until is None or e.step <= until]
+        walls = [w for points in load(path, until).values() for _, _, w in points]
         if walls:
-            total, found = total + max(walls) - min(walls), True
-    return total / 60 if found else math.nan
+            spans.append(max(walls) - min(walls))
+    return sum(spans) / 60 if spans else math.nan
 
 
 def _last(scalars, tag) -> float:
