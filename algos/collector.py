@@ -139,6 +139,8 @@ class Collector:
         self._ep: list[dict[str, float]] = [{} for _ in range(self.num_envs)]
         #: the reset options each env's running episode started with (its curriculum level)
         self._ep_level: list[dict] = [{} for _ in range(self.num_envs)]
+        #: the option keys of the level each env was last reset with (restored to None when a level drops one)
+        self._applied: list[set[str]] = [set() for _ in range(self.num_envs)]
 
     # -- control ------------------------------------------------------------------------------
 
@@ -151,7 +153,9 @@ class Collector:
 
         A dict applies to all envs, a list gives one dict per env, None clears them. Running
         episodes are not interrupted: the options take effect at each env's next reset and stay
-        in force until changed.
+        in force until changed. Each dict is a whole level: an option that the env's previous level set
+        and this one lacks is passed as None (the env's own value; a climb env keeps every option until
+        told otherwise), so a level means the same terrain whichever level the env came from.
         """
         if options is None:
             self._reset_options = [{} for _ in range(self.num_envs)]
@@ -215,7 +219,9 @@ class Collector:
     # -- collection ---------------------------------------------------------------------------
 
     def _reset_env(self, i: int) -> None:
-        opts = self._reset_options[i] or None
+        level = self._reset_options[i]
+        dropped = self._applied[i] - level.keys()
+        opts = {**dict.fromkeys(sorted(dropped)), **level} or None
         try:
             if self._first_reset[i]:
                 obs, _ = self.envs[i].reset(seed=self.seed + i, options=opts)
@@ -225,11 +231,12 @@ class Collector:
         except (TypeError, ValueError) as err:
             if opts is None:
                 raise
-            raise LevelRejected(i, opts, err) from err
+            raise LevelRejected(i, level, err) from err
+        self._applied[i] = set(level)
         self._obs[i] = np.asarray(obs, np.float32).reshape(-1)
         self._needs_reset[i] = False
         self._ep[i] = {"return": 0.0, "length": 0, "exploratory_steps": 0}
-        self._ep_level[i] = dict(opts or {})
+        self._ep_level[i] = dict(level)
         if self.exploration is not None:
             self.exploration.reset(i)
 

@@ -41,7 +41,8 @@ Time limits are the registration's ``max_episode_steps`` (truncation, never term
 
 ``reset(options=...)`` keys (all optional; the result stays in force for later resets):
 
-* ``"course"``: preset name, :class:`~climb.courses.Course` or course dict: switch course.
+* ``"course"``: preset name, :class:`~climb.courses.Course` or course dict: switch course (``None``:
+  back to the env's own, the one it was made with).
 * ``"slope_deg"``: float in (-90, 90): set every slope segment of the current base course to this
   angle (flat and step segments unchanged; preset grooves follow the presets' 36 degree foothold rule,
   :meth:`~climb.courses.Course.with_slope`). ``None`` restores the base course's own angles.
@@ -204,7 +205,7 @@ class ClimbAntEnv(gymnasium.Env):
         self.render_mode = render_mode
         fps = int(round(1.0 / (0.01 * self.cfg.frame_skip)))
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": fps}
-        self._base_course = get_course(course)
+        self._base_course = self._own_course = get_course(course)
         self._level: dict[str, float | None] = dict.fromkeys(LEVEL_RANGES)
         for name, v in (("slope_deg", slope_deg), ("friction", friction)):
             self._level[name] = None if v is None else _check_level_value(name, v)
@@ -310,7 +311,9 @@ class ClimbAntEnv(gymnasium.Env):
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTION_KEYS)}")
         # Validate everything before changing anything: a bad option leaves the env's level as it was.
-        base = get_course(options["course"]) if "course" in options else self._base_course
+        base = self._base_course
+        if "course" in options:
+            base = self._own_course if options["course"] is None else get_course(options["course"])
         level = dict(self._level)
         for name in LEVEL_RANGES.keys() & options.keys():
             v = options[name]

@@ -12,6 +12,9 @@ Parallel Deep Reinforcement Learning", CoRL 2021, arXiv:2109.11978, section 3.2)
    ``demote_progress`` demotes it by one, never below the first level; in between it stays.
 4. Promoted past the top, an env goes to a level drawn uniformly from all of them (the kind's own
    generator), so that a trained policy keeps seeing the easier ones and does not forget them.
+
+A checkpoint loads into a ladder with other levels (a resumed run that inserts rungs, e.g. a groove-depth
+step between two slopes) when every env's saved level is one of the new ladder's: each env keeps its level.
 """
 
 from __future__ import annotations
@@ -89,10 +92,13 @@ class TerrainLevelsCurriculum(Curriculum):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         state = self._check_state(state)
+        saved = [state["levels"][int(i)] for i in state["indices"]]
         if state["levels"] != self._levels:
-            raise ValueError(f"state: saved with levels {state['levels']!r:.80}, the config has "
-                             f"{self._levels!r:.80}")
-        self.indices = [int(i) for i in state["indices"]]
+            missing = [level for level in saved if level not in self._levels]
+            if missing:
+                raise ValueError(f"state: the saved level {missing[0]!r} of an env is not one of the config's "
+                                 f"levels {self._levels!r:.200}")
+        self.indices = [self._levels.index(level) for level in saved]
         self._rng = generator_from_state(state["rng"])
         self.promotions = int(state["promotions"])
         self.demotions = int(state["demotions"])

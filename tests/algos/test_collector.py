@@ -38,7 +38,8 @@ class OptionsEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.seeds.append(seed)
-        self.level = float((options or {}).get("level", -1.0))
+        level = (options or {}).get("level")  # None (or absent): the env's own level
+        self.level = -1.0 if level is None else float(level)
         self.t = 0
         return np.array([self.level, 0.0], np.float32), {}
 
@@ -270,3 +271,35 @@ def test_listed_step_exceptions_count_as_unstable_others_propagate():
     assert np.array_equal(batch.next_obs[1, 0], batch.obs[1, 0]) and batch.rewards[1, 0] == 0.0
     with pytest.raises(FloatingPointError):
         Collector([RaisingEnv], pol, seed=0).collect(4)
+
+
+def test_a_level_is_whole_on_the_climb_env_whatever_level_the_env_came_from():
+    """Levels that set different options (a groove-depth rung among plain slopes): an env that ran the deep
+    rung and is then sent a plain slope gets that slope's own grooves, not the rung's depth kept (the climb
+    env keeps every reset option until told otherwise); and a course switch is undone the same way."""
+    import climb  # noqa: F401 (registers the envs)
+
+    def make():
+        return gym.make("climb/AntGroovedSlope-v0", course="grooved-18", max_episode_steps=2)
+
+    env = make()
+    pol = _gauss_policy(env.observation_space.shape[0], env.action_space.shape[0], env.action_space.low,
+                        env.action_space.high)
+    col = Collector([make], pol, seed=0)
+    u = col.envs[0].unwrapped
+
+    def grooves():
+        return [(s.angle_deg, s.groove_depth) for s in u.course.segments if s.kind == "grooved-slope"]
+
+    col.set_reset_options([{"slope_deg": 33.0, "groove_depth": 0.2}])
+    _, eps = col.collect(2)
+    assert grooves() == [(33.0, 0.2)] and eps[0]["level"] == {"slope_deg": 33.0, "groove_depth": 0.2}
+    col.set_reset_options([{"slope_deg": 30.0}])
+    _, eps = col.collect(2)
+    assert grooves() == [(30.0, 0.1)] and eps[0]["level"] == {"slope_deg": 30.0}  # the preset depth
+    col.set_reset_options([{"course": "steps-small"}])
+    col.collect(2)
+    assert u.course.name == "steps-small"
+    col.set_reset_options([{"slope_deg": 9.0}])
+    col.collect(2)
+    assert u.course.name.startswith("grooved-18") and grooves() == [(9.0, 0.1)]

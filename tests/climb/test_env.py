@@ -261,7 +261,7 @@ def test_level_change_through_reset_options():
     u = env.unwrapped
     env.reset(seed=0)
     assert u.course.segments[1].angle_deg == 9.0
-    model_9 = u.model
+    model_9, own = u.model, u.course.name.split("@")[0]
     _, info = env.reset(seed=0, options={"slope_deg": 27.0})
     assert u.course.segments[1].angle_deg == 27.0
     assert u.model is model_9  # the same structure: the terrain moved in place (test_level_change.py)
@@ -276,6 +276,8 @@ def test_level_change_through_reset_options():
     assert u.data.qpos[0] == pytest.approx(5.0 - 0.75 * math.sin(math.radians(18.0)), abs=0.11)
     o, _, _, _, info = env.step(env.action_space.sample())
     assert info["segment_index"] == 1 and info["segment_slope_deg"] == 18.0
+    env.reset(seed=0, options={"course": None, "start_x": None})  # back to the env's own course
+    assert u.course.name.split("@")[0] == own and u.course.segments[1].kind == "slope"
     for bad in ({"slope": 3}, {"slope_deg": 95.0}, {"course": "nope"}):
         with pytest.raises(ValueError):
             env.reset(options=bad)

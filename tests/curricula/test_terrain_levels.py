@@ -113,9 +113,20 @@ def test_state_round_trip_is_exact_generator_included():
     assert a.wraps > 0 and b.state_dict() == a.state_dict()
 
 
+def test_a_state_loads_into_a_ladder_with_rungs_inserted_each_env_keeping_its_level():
+    a = make(initial_levels=4)  # envs at 0, 9, 18, 27
+    run(a, 1, progress=1.0)  # env 1 to 18
+    rung = {"slope_deg": 22.0, "groove_depth": 0.2}
+    b = make(levels=LEVELS[:3] + [rung] + LEVELS[3:])
+    b.load_state_dict(copy.deepcopy(a.state_dict()))
+    assert b.levels() == a.levels() and b.indices == [0, 2, 2, 4] and b.promotions == 1
+    run(b, 2, progress=1.0)
+    assert b.level_for(2) == rung
+
+
 def test_a_state_of_other_levels_is_refused():
-    with pytest.raises(ValueError, match="levels"):
-        make(levels=LEVELS[:3]).load_state_dict(make().state_dict())
+    with pytest.raises(ValueError, match=r"the saved level \{'slope_deg': 27.0\} of an env is not one"):
+        make(levels=LEVELS[:3]).load_state_dict(make(initial_levels=4).state_dict())
     with pytest.raises(ValueError, match="kind must be 'terrain_levels'"):
         make().load_state_dict({"kind": "threshold", "num_envs": 4})
 
