@@ -96,8 +96,8 @@ class TerrainLevelsCurriculum(Curriculum):
         if state["levels"] != self._levels:
             missing = [level for level in saved if level not in self._levels]
             if missing:
-                raise ValueError(f"state: the saved level {missing[0]!r} of an env is not one of the config's "
-                                 f"levels {self._levels!r:.200}")
+                raise ValueError(f"state: the saved level {missing[0]!r} of an env is not one of "
+                                 f"the config's levels {self._levels!r:.200}")
         self.indices = [self._levels.index(level) for level in saved]
         self._rng = generator_from_state(state["rng"])
         self.promotions = int(state["promotions"])
