@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +121,7 @@ def run_episodes(cfg, policy, episodes: int, seed: int, reset_options: dict | No
                     success = float(bool(info["success"]))
                 done = terminated or truncated or (max_steps is not None and length >= max_steps)
             stats.append({
+                "ended_by": end_reason(terminated, truncated, info),
                 "return": ret, "length": length,
                 "max_height": best_h if math.isfinite(best_h) else float("nan"),
                 "max_distance": best_d if math.isfinite(best_d) else float("nan"),
@@ -129,6 +131,18 @@ def run_episodes(cfg, policy, episodes: int, seed: int, reset_options: dict | No
     finally:
         env.close()
     return stats, (np.stack(frames) if frames else None)
+
+
+def end_reason(terminated: bool, truncated: bool, info: dict) -> str:
+    """Why an episode ended, from its last step: the climb env's termination rules (``climb.env``) by
+    name, ``"time limit"`` (truncation), ``"terminated"`` (another env's termination) or ``"cut"``."""
+    if terminated:
+        for key, reason in (("success", "success"), ("unstable", "unstable physics"), ("stalled", "stalled"),
+                            ("torso_contact", "torso contact")):
+            if info.get(key):
+                return reason
+        return "unhealthy" if info.get("healthy") is False else "terminated"
+    return "time limit" if truncated else "cut"
 
 
 def _nanmean(values: list[float]) -> float:
@@ -168,7 +182,8 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     Returns:
         ``{"episodes", "mean_return", "std_return", "mean_length", "max_height" (mean of the episodes'
         maxima), "best_max_height", "max_distance" (mean), "best_max_distance", "success_rate",
-        "unstable_episodes", "video" (path or None), "checkpoint", "course", "per_episode"}``.
+        "unstable_episodes", "ended_by" (``{reason: episodes}``, :func:`end_reason`), "video" (path or
+        None), "checkpoint", "course", "per_episode"}``.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes: {episodes!r} is outside [1, inf)")
@@ -224,6 +239,7 @@ def _summarise(per_episode: list[dict]) -> dict[str, float]:
         "best_max_distance": _best(distances),
         "success_rate": _nanmean([e["success"] for e in per_episode]),
         "unstable_episodes": int(sum(e["unstable"] for e in per_episode)),
+        "ended_by": dict(Counter(e["ended_by"] for e in per_episode).most_common()),
     }
 
 
@@ -298,6 +314,8 @@ def format_report(result: dict) -> str:
         f"max distance   {result['max_distance']:.3f} m (best {result['best_max_distance']:.3f})",
         f"success rate   {result['success_rate']:.2f}",
     ]
+    if result.get("ended_by"):
+        lines.append("ended by       " + ", ".join(f"{why} {n}" for why, n in result["ended_by"].items()))
     if result.get("unstable_episodes"):
         lines.append(f"unstable       {result['unstable_episodes']} episode(s) ended by unstable physics")
     if result.get("video"):

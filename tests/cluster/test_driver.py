@@ -218,8 +218,38 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
     short = evaluate(run_dir, episodes=2, video=tmp_path / "short.mp4", video_frames=10,
                      level={"slope_deg": 27.0})
     assert _read_mp4(tmp_path / "short.mp4").shape[0] == 10 and short["level"] == {"slope_deg": 27.0}
+    assert sum(result["ended_by"].values()) == 2 and set(result["ended_by"]) <= {
+        "success", "stalled", "torso contact", "unhealthy", "unstable physics", "time limit", "terminated"}
     with pytest.raises(ValueError, match="course"):
         evaluate(run_dir, episodes=1, course="no-such-course")
+
+
+def test_end_reason_names_the_climb_env_rule_that_ended_the_episode():
+    import gymnasium
+
+    from cluster.evaluate import end_reason, format_report
+
+    env = gymnasium.make("climb/AntSlope-v0", course="flat", stall_steps=5, max_episode_steps=50)
+    env.reset(seed=0)
+    steps = 0
+    while True:  # standing still: no progress
+        _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert (steps, end_reason(terminated, truncated, info)) == (5, "stalled")
+    env = gymnasium.make("climb/AntSlope-v0", course="flat", max_episode_steps=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape))
+    assert end_reason(terminated, truncated, info) == "time limit"
+    assert end_reason(True, False, {"success": True, "stalled": True}) == "success"
+    assert end_reason(True, False, {"healthy": False}) == "unhealthy"
+    assert end_reason(True, False, {}) == "terminated" and end_reason(False, False, {}) == "cut"
+    report = {"checkpoint": "c.pt", "episodes": 3, "course": None, "mean_return": 1.0, "std_return": 0.0,
+              "mean_length": 5.0, "max_height": 0.5, "best_max_height": 0.6, "max_distance": 1.0,
+              "best_max_distance": 1.2, "success_rate": 0.0, "ended_by": {"stalled": 2, "torso contact": 1}}
+    assert "ended by       stalled 2, torso contact 1" in format_report(report)
 
 
 def test_eval_course_override_is_the_preset_as_it_is():
