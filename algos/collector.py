@@ -33,7 +33,7 @@ starts a new one at its next step (from the restored generator).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import gymnasium as gym
@@ -74,6 +74,12 @@ def _is_number(v: Any) -> bool:
         isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "biuf"
     )
 
+
+def whole_level(level: dict[str, Any], previous: Iterable[str]) -> dict[str, Any]:
+    """The reset options that make ``level`` the env's whole level after one that set the ``previous``
+    keys: those ``level`` lacks are passed as None (a climb env keeps every option until told otherwise;
+    None is its own value)."""
+    return {**dict.fromkeys(sorted(set(previous) - level.keys())), **level}
 
 class Collector:
     """Collect fixed-length (T, N) batches from N envs, keeping episode state between calls.
@@ -220,8 +226,7 @@ class Collector:
 
     def _reset_env(self, i: int) -> None:
         level = self._reset_options[i]
-        dropped = self._applied[i] - level.keys()
-        opts = {**dict.fromkeys(sorted(dropped)), **level} or None
+        opts = whole_level(level, self._applied[i]) or None
         try:
             if self._first_reset[i]:
                 obs, _ = self.envs[i].reset(seed=self.seed + i, options=opts)

@@ -24,6 +24,7 @@ import torch
 import climb  # noqa: F401  (registers the climb/... ids in every process that builds an env)
 from algos import seeding
 from algos.base import Algorithm, WorkerPolicy
+from algos.collector import whole_level
 from algos.exploration import make_exploration
 from cluster import registry
 from cluster.errors import ConfigError
@@ -109,10 +110,13 @@ def make_run_curriculum(cfg: ExperimentConfig) -> Curriculum:
 
 def check_levels(cfg: ExperimentConfig, env: gymnasium.Env, curriculum: Curriculum) -> None:
     """Reset ``env`` at every level the curriculum can hand out; a level it refuses is a ConfigError
-    naming the level and the env."""
+    naming the level and the env. Each level is applied whole, as the collector applies it (an option of
+    an earlier level that this one lacks goes as None), so it is checked as the run will use it."""
+    previous: set[str] = set()
     for level in curriculum.all_levels():
         try:
-            env.reset(seed=cfg.train.seed, options=level or None)
+            env.reset(seed=cfg.train.seed, options=whole_level(level, previous) or None)
+            previous = set(level)
         except (TypeError, ValueError) as err:
             raise ConfigError(f"curriculum.{cfg.curriculum.kind}: {cfg.env.id} rejected the level {level!r}: "
                               f"{err}") from None

@@ -123,3 +123,15 @@ def test_every_level_is_checked_against_the_env_before_any_actor(tmp_path):
     with pytest.raises(ConfigError, match=r"curriculum.threshold: climb/AntSlope-v0 rejected the level "
                                           r"\{'slop_deg': 18.0\}"):
         check_env(config_from_dict(raw))
+
+
+def test_levels_are_checked_whole_as_the_run_applies_them(tmp_path):
+    """A groove-depth level after a course switch: the collector sends it with ``course: None`` (the env's
+    own grooved course), so the check must too; a groove depth on a course without grooves stays refused."""
+    raw = climb_run({"kind": "threshold", "threshold": {"levels": [{"course": "steps-small"},
+                                                                   {"groove_depth": 0.2}]}})
+    raw["env"]["kwargs"] = {"course": "grooved-18"}
+    check_env(config_from_dict(raw))
+    raw["curriculum"]["threshold"]["levels"] = [{"groove_depth": 0.2, "course": "steps-small"}]
+    with pytest.raises(ConfigError, match="groove_depth"):
+        check_env(config_from_dict(raw))
