@@ -110,10 +110,17 @@ class TerrainLevelsConfig:
     initial_levels: int = 1
     """Envs start spread evenly over the lowest this many levels (1: all at the first), >= 1 and at most
     the number of levels."""
+    replay_fraction: float = 0.0
+    """The probability, in [0, 1), that an env whose episodes at its own level were counted in an update
+    spends the next iteration at a random lower level: a replay, which moves no env, so that envs that never
+    pass the top level still revisit the easy ones (0: never; about p / (1 + p) of the iterations)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "levels", _levels("levels", self.levels))
         _fraction("promote_progress", self.promote_progress)
+        _fraction("replay_fraction", self.replay_fraction)
+        if self.replay_fraction == 1:
+            raise ValueError("replay_fraction: 1 is outside [0, 1) (all episodes replays: no env would move)")
         _fraction("demote_progress", self.demote_progress)
         if self.demote_progress >= self.promote_progress:
             raise ValueError(f"demote_progress: {self.demote_progress!r} must be below promote_progress = "

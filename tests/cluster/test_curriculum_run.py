@@ -135,3 +135,24 @@ def test_levels_are_checked_whole_as_the_run_applies_them(tmp_path):
     raw["curriculum"]["threshold"]["levels"] = [{"groove_depth": 0.2, "course": "steps-small"}]
     with pytest.raises(ConfigError, match="groove_depth"):
         check_env(config_from_dict(raw))
+
+
+def test_terrain_levels_replays_reach_the_envs_as_lower_slopes(tmp_path):
+    """Envs spread over 0, 9 and 18 degrees; with replay_fraction 0.9 an env above 0 degrees spends most
+    iterations at a lower slope (read from the envs' own courses; the unit tests show they move nothing)."""
+    raw = climb_run({"kind": "terrain_levels", "terrain_levels": {
+        "levels": SLOPES, "promote_progress": 0.01, "demote_progress": 0.0, "initial_levels": 3,
+        "replay_fraction": 0.9}}, total=800)
+    run = start(raw, tmp_path)
+    try:
+        loop, lower, indices = SyncLoop(run), 0, [list(run.curriculum.indices)]
+        while not loop.done():
+            loop.step()
+            own = [SLOPES[i]["slope_deg"] for i in indices[-1]]  # the levels the envs were sent last time
+            lower += sum(slope < mine for slope, mine in zip(env_slopes(run), own, strict=True))
+            indices.append(list(run.curriculum.indices))
+        run.tb.flush()
+    finally:
+        run.close()
+    assert lower > 0 and run.curriculum.replays > 0
+    assert tags.curriculum_metric_tag("replays") in read_scalars(tmp_path)

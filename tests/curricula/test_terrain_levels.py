@@ -139,6 +139,8 @@ def test_a_state_of_other_levels_is_refused():
     ({"promote_progress": 0.3, "demote_progress": 0.3}, "demote_progress: 0.3 must be below"),
     ({"initial_levels": 0}, r"initial_levels: 0 is outside \[1, inf\)"),
     ({"initial_levels": 5}, r"initial_levels: 5 is outside \[1, 4\]"),
+    ({"replay_fraction": -0.1}, r"replay_fraction: -0.1 is outside \[0, 1\]"),
+    ({"replay_fraction": 1.0}, r"replay_fraction: 1 is outside \[0, 1\)"),
 ])
 def test_bad_config_is_refused_naming_the_field(kwargs, match):
     kwargs.setdefault("levels", LEVELS)
@@ -182,3 +184,43 @@ def test_a_stale_episode_first_in_a_batch_does_not_hide_the_others():
     cur = make(num_envs=2)
     cur.update([episode(0, LEVELS[2], progress=1.0), episode(1, LEVELS[0], progress=1.0)], env_step=0)
     assert cur.indices == [0, 1]
+
+
+def test_replays_run_at_a_lower_level_move_nothing_and_survive_a_state_round_trip():
+    cur = make(num_envs=2, replay_fraction=0.5, promote_progress=0.8, demote_progress=0.1, seed=3)
+    for _ in range(3):
+        run(cur, 0, progress=0.9)  # env 0 climbs to 27 degrees (replays in between move nothing)
+        if cur.replay[0] is not None:
+            assert cur.level_for(0) == LEVELS[cur.replay[0]] and cur.replay[0] < cur.indices[0]
+            run(cur, 0, progress=0.0)  # a failed replay does not demote
+            assert cur.replay[0] is None
+    seen, counted = [], 0
+    for _ in range(200):  # at the top (27 degrees) without passing it: rule 4 never fires
+        level = cur.level_for(0)
+        seen.append(level["slope_deg"])
+        counted += level == LEVELS[cur.indices[0]]
+        run(cur, 0, progress=0.5)
+    assert cur.indices[0] == 3 and cur.wraps == 0
+    assert {0.0, 9.0, 18.0} <= set(seen) and 0.2 < 1 - counted / 200 < 0.45  # p / (1 + p) = 1/3 replays
+    assert cur.metrics()["replays"] == cur.replays > 50
+    state = cur.state_dict()
+    assert is_plain(state)
+    twin = make(num_envs=2, replay_fraction=0.5, promote_progress=0.8, demote_progress=0.1, seed=9)
+    twin.load_state_dict(copy.deepcopy(state))
+    assert twin.state_dict() == state
+    for _ in range(20):
+        run(cur, 0, progress=0.5)
+        run(twin, 0, progress=0.5)
+    assert twin.state_dict() == cur.state_dict()
+
+
+def test_no_replay_by_default_and_a_state_from_before_replays_loads():
+    cur = make(initial_levels=4)
+    for _ in range(50):
+        run(cur, 3, progress=0.5)
+    assert cur.replays == 0 and cur.replay == [None] * 4
+    state = cur.state_dict()
+    del state["replay"], state["replays"]  # a checkpoint written before rule 5
+    other = make(initial_levels=4, replay_fraction=0.2)
+    other.load_state_dict(state)
+    assert other.indices == cur.indices and other.replay == [None] * 4
