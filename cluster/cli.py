@@ -247,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
     p.add_argument("--course", default=None, help="course preset to evaluate on (default: the trained env)")
     p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
-                   help="reset option laid over the run's level, e.g. --level slope_deg=36 (repeatable)")
+                   help="reset option laid over the run's level (the options all its levels set), "
+                        "e.g. --level slope_deg=36 (repeatable)")
     p.add_argument("--video", default=None, metavar="OUT.mp4",
                    help="write an mp4 of the episodes, one after the other, up to --video-frames frames")
     p.add_argument("--video-frames", type=int, default=600,

@@ -176,7 +176,8 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
             ``video_frames`` frames (all episodes count for the statistics).
         seed: episode ``e`` is reset with ``seed + e``.
         level: reset options laid over the level (e.g. ``{"slope_deg": 36.0}``: the steepest slope this
-            policy climbs is found by evaluating at each).
+            policy climbs is found by evaluating at each); laid over the options that all the curriculum's
+            levels set, without those of env 0's rung only (e.g. a ``groove_depth`` that one level adds).
         video_frames: length of the video in frames (20 per second of simulated time for the Ant).
 
     Returns:
@@ -188,7 +189,7 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes: {episodes!r} is outside [1, inf)")
     cfg, policy, state = load_policy(path)
-    options = course_options(course) if course is not None else _saved_level(cfg, state)
+    options = course_options(course) if course is not None else _saved_level(cfg, state, rung_keys=not level)
     options = {**options, **(level or {})}
     if course is not None:
         if not cfg.env.id.startswith("climb/"):
@@ -210,15 +211,24 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
             "course": course, "level": options, "per_episode": per_episode}
 
 
-def _saved_level(cfg, state: dict) -> dict[str, Any]:
-    """The level the checkpoint's curriculum hands env 0 (the config's first level if it does not load)."""
+def _saved_level(cfg, state: dict, rung_keys: bool = True) -> dict[str, Any]:
+    """The level the checkpoint's curriculum hands env 0 (the config's first level if it does not load).
+
+    ``rung_keys`` False keeps only the options that every level of the curriculum sets (e.g. ``start_x``
+    and ``slope_deg``): the base that ``--level`` overrides are laid over, so that ``--level slope_deg=30``
+    of a run whose env 0 was on a ``{slope_deg: 33, groove_depth: 0.2}`` rung is the ladder's 30 degrees
+    with its own grooves, not 30 degrees with the rung's."""
     curriculum = make_run_curriculum(cfg)
     try:
         curriculum.load_state_dict(state["curriculum"])
     except (KeyError, ValueError) as err:
         warnings.warn(f"the checkpoint's curriculum state does not load ({err}); evaluating at the config's "
                       "starting level", stacklevel=3)
-    return curriculum.level_for(0)
+    level = curriculum.level_for(0)
+    if not rung_keys:
+        common = set.intersection(*(set(lv) for lv in curriculum.all_levels()))
+        level = {k: v for k, v in level.items() if k in common}
+    return level
 
 
 def _best(values: list[float]) -> float:

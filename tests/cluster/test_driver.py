@@ -315,3 +315,23 @@ def test_workers_that_cannot_fit_fail_before_any_actor(ray_session, tmp_path):
                                 train={"total_steps": 300, "steps_per_iteration": 150}))
     with pytest.raises(ValueError, match="workers.cpus_per_worker"):
         train(cfg, tmp_path / "run", progress=False)
+
+
+def test_eval_level_overrides_drop_the_options_of_env_0s_rung():
+    """``climb eval --level slope_deg=30`` of a run whose env 0 was on a ``{slope_deg: 33, groove_depth:
+    0.2}`` rung evaluates 30 degrees with the ladder's own grooves; without overrides, the rung as it is."""
+    from cluster.build import make_run_curriculum
+    from cluster.config import config_from_dict
+    from cluster.evaluate import _saved_level
+
+    ladder = [{"slope_deg": 30.0, "start_x": 2.0}, {"slope_deg": 33.0, "start_x": 2.0, "groove_depth": 0.2}]
+    cfg = config_from_dict({"env": {"id": "climb/AntGroovedSlope-v0", "kwargs": {"course": "grooved-18"}},
+                            "workers": {"num_workers": 1, "envs_per_worker": 2},
+                            "curriculum": {"kind": "terrain_levels",
+                                           "terrain_levels": {"levels": ladder, "initial_levels": 2}}})
+    cur = make_run_curriculum(cfg)
+    cur.update([{"env_id": 0, "level": ladder[0], "success": True, "progress": 1.0}], env_step=0)
+    state = {"curriculum": cur.state_dict()}
+    assert cur.level_for(0) == ladder[1]
+    assert _saved_level(cfg, state) == ladder[1]
+    assert _saved_level(cfg, state, rung_keys=False) == {"slope_deg": 33.0, "start_x": 2.0}
