@@ -83,7 +83,7 @@ checkpoint:
   keep: 3
   save_replay_buffer: false
 logging:
-  logdir: /work/runs
+  logdir: runs
   run_name: null
   video_every: 0
   video_steps: 500
@@ -122,6 +122,9 @@ curriculum:
       start_x: 2.0
     - slope_deg: 30.0
       start_x: 2.0
+    - slope_deg: 33.0
+      start_x: 2.0
+      groove_depth: 0.2
     - slope_deg: 36.0
       start_x: 2.0
     - slope_deg: 40.0
