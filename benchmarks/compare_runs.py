@@ -54,7 +54,7 @@ def wall_minutes(run_dir: Path, until: int | None) -> float:
     """Minutes the run was writing, summed over its event files (one per start or resume), so that the
     time between a run and its resume does not count."""
     spans = []
-    for path in sorted(run_dir.glob("events.out.tfevents.*")):
+    for path in [run_dir] if run_dir.is_file() else sorted(run_dir.glob("events.out.tfevents.*")):
         walls = [w for points in load(path, until).values() for _, _, w in points]
         if walls:
             spans.append(max(walls) - min(walls))

@@ -40,3 +40,5 @@ def test_wall_minutes_sums_the_segments_of_a_resumed_run(tmp_path):
     assert abs(row["wall min"] - 14.0) < 1e-6 and row["env steps"] == 1500
     span = mod.summary("run", mod.load(tmp_path, None), None)["wall min"]
     assert abs(span - 64.0) < 1e-6  # without wall_minutes: the span of the points, the gap included
+    second = next(tmp_path.glob(f"events.out.tfevents.*.{int(now + 3600.0)}"))
+    assert abs(mod.wall_minutes(second, None) - 4.0) < 1e-6  # one event file: one part of a run
