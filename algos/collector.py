@@ -81,6 +81,7 @@ def whole_level(level: dict[str, Any], previous: Iterable[str]) -> dict[str, Any
     None is its own value)."""
     return {**dict.fromkeys(sorted(set(previous) - level.keys())), **level}
 
+
 class Collector:
     """Collect fixed-length (T, N) batches from N envs, keeping episode state between calls.
 

@@ -120,13 +120,15 @@ class TerrainLevelsCurriculum(Curriculum):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         state = self._check_state(state)
-        saved = [state["levels"][int(i)] for i in state["indices"]]
-        if state["levels"] != self._levels:
+        indices = [int(i) for i in state["indices"]]
+        if state["levels"] != self._levels:  # rungs inserted or removed: each env keeps its level
+            saved = [state["levels"][i] for i in indices]
             missing = [level for level in saved if level not in self._levels]
             if missing:
                 raise ValueError(f"state: the saved level {missing[0]!r} of an env is not one of "
                                  f"the config's levels {self._levels!r:.200}")
-        self.indices = [self._levels.index(level) for level in saved]
+            indices = [self._levels.index(level) for level in saved]
+        self.indices = indices
         # a pending replay (rule 5) whose level the ladder lost is dropped; states before rule 5 have none
         replay = state.get("replay") or [None] * self.num_envs
         self.replay = [self._levels.index(r) if r in self._levels else None for r in replay]
