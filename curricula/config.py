@@ -102,11 +102,13 @@ class TerrainLevelsConfig:
 
     levels: tuple[dict[str, Any], ...] = SLOPES
     """The levels, easiest first (default: slopes 0, 9, 18, 27, 36 and 45 degrees)."""
-    promote_progress: float = 0.8
-    """Promote an env whose episode reached this fraction of the course (or succeeded), in [0, 1]."""
+    promote_progress: float | tuple[float, ...] = 0.8
+    """Promote an env whose episode reached this fraction of the course (or succeeded), in [0, 1]; or a
+    list of one such fraction per level (e.g. half the course on gentle slopes, past the top edge, about
+    0.8 of a climb course, on steep ones)."""
     demote_progress: float = 0.2
     """Demote an env whose episode fell short of this fraction of the course, in [0, 1], below
-    ``promote_progress``."""
+    ``promote_progress`` (below every level's, given a list)."""
     initial_levels: int = 1
     """Envs start spread evenly over the lowest this many levels (1: all at the first), >= 1 and at most
     the number of levels."""
@@ -117,18 +119,32 @@ class TerrainLevelsConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "levels", _levels("levels", self.levels))
-        _fraction("promote_progress", self.promote_progress)
+        if isinstance(self.promote_progress, list | tuple):
+            object.__setattr__(self, "promote_progress", tuple(self.promote_progress))
+            if len(self.promote_progress) != len(self.levels):
+                raise ValueError(f"promote_progress: {len(self.promote_progress)} values for "
+                                 f"{len(self.levels)} levels (give one fraction, or one per level)")
+            for i, value in enumerate(self.promote_progress):
+                _fraction(f"promote_progress[{i}]", value)
+        else:
+            _fraction("promote_progress", self.promote_progress)
         _fraction("replay_fraction", self.replay_fraction)
         if self.replay_fraction == 1:
             raise ValueError("replay_fraction: 1 is outside [0, 1) (all episodes replays: no env would move)")
         _fraction("demote_progress", self.demote_progress)
-        if self.demote_progress >= self.promote_progress:
+        if self.demote_progress >= min(self.promotion_thresholds()):
             raise ValueError(f"demote_progress: {self.demote_progress!r} must be below promote_progress = "
                              f"{self.promote_progress!r}")
         _at_least("initial_levels", self.initial_levels, 1)
         if self.initial_levels > len(self.levels):
             raise ValueError(f"initial_levels: {self.initial_levels} is outside [1, {len(self.levels)}] "
                              f"(the number of levels)")
+
+    def promotion_thresholds(self) -> tuple[float, ...]:
+        """``promote_progress`` as one fraction per level."""
+        if isinstance(self.promote_progress, tuple):
+            return self.promote_progress
+        return (float(self.promote_progress),) * len(self.levels)
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ Parallel Deep Reinforcement Learning", CoRL 2021, arXiv:2109.11978, section 3.2)
    ``i % initial_levels``: the envs of one worker are consecutive ids, so each worker gets a mix).
 2. An episode counts only if its ``level`` record equals the env's current level: episodes that were
    already running when the env moved (stale ones) must not move it a second time.
-3. Progress >= ``promote_progress`` (or a success) promotes the env by one, progress <
-   ``demote_progress`` demotes it by one, never below the first level; in between it stays.
+3. Progress >= ``promote_progress`` (the level's own, given a list) or a success promotes the env by one,
+   progress < ``demote_progress`` demotes it by one, never below the first level; in between it stays.
 4. Promoted past the top, an env goes to a level drawn uniformly from all of them (the kind's own
    generator), so that a trained policy keeps seeing the easier ones and does not forget them.
 5. With ``replay_fraction`` p > 0: after an update in which rule 2 counted an episode of an env above the
@@ -62,6 +62,7 @@ class TerrainLevelsCurriculum(Curriculum):
 
     def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:
         cfg = self.config
+        promote = cfg.promotion_thresholds()
         top = len(self._levels) - 1
         counted: set[int] = set()
         for episode in check_update(episodes, env_step, self.num_envs):
@@ -75,7 +76,7 @@ class TerrainLevelsCurriculum(Curriculum):
                 continue  # rule 2
             counted.add(env_id)
             progress = progress_of(episode)
-            if episode.get("success") or progress >= cfg.promote_progress:
+            if episode.get("success") or progress >= promote[index]:
                 self.promotions += 1
                 if index < top:
                     self.indices[env_id] = index + 1

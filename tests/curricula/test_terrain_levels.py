@@ -36,6 +36,18 @@ def test_promotes_demotes_and_holds_by_progress():
     assert cur.level_for(2) == {"slope_deg": 9.0} and cur.values() == [0.0, 0.0, 9.0, 0.0]
 
 
+def test_a_list_of_promote_progress_gives_each_level_its_own():
+    cur = make(num_envs=2, promote_progress=[0.5, 0.9, 0.9, 0.9], demote_progress=0.1)
+    run(cur, 0, progress=0.5)  # level 0 promotes at 0.5
+    assert cur.indices == [1, 0]
+    run(cur, 0, progress=0.8)  # level 1 needs 0.9
+    assert cur.indices == [1, 0]
+    run(cur, 0, progress=0.9)
+    assert cur.indices == [2, 0]
+    assert cur.config.promotion_thresholds() == (0.5, 0.9, 0.9, 0.9)
+    assert make(promote_progress=0.7).config.promotion_thresholds() == (0.7,) * 4
+
+
 def test_missing_progress_reads_success_as_one_and_failure_as_zero():
     cur = make()
     run(cur, 1, success=True)
@@ -137,6 +149,10 @@ def test_a_state_of_other_levels_is_refused():
     ({"promote_progress": 1.2}, r"promote_progress: 1.2 is outside \[0, 1\]"),
     ({"demote_progress": -0.5}, r"demote_progress: -0.5 is outside \[0, 1\]"),
     ({"promote_progress": 0.3, "demote_progress": 0.3}, "demote_progress: 0.3 must be below"),
+    ({"promote_progress": [0.5, 0.8]}, "promote_progress: 2 values for 4 levels"),
+    ({"promote_progress": [0.5, 0.8, 1.5, 0.8]}, r"promote_progress\[2\]: 1.5 is outside \[0, 1\]"),
+    ({"promote_progress": [0.5, 0.8, 0.2, 0.8], "demote_progress": 0.2},
+     "demote_progress: 0.2 must be below"),
     ({"initial_levels": 0}, r"initial_levels: 0 is outside \[1, inf\)"),
     ({"initial_levels": 5}, r"initial_levels: 5 is outside \[1, 4\]"),
     ({"replay_fraction": -0.1}, r"replay_fraction: -0.1 is outside \[0, 1\]"),
