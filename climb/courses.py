@@ -165,13 +165,14 @@ class Course:
 
     def vary(self, slope_deg: float | None = None, groove_depth: float | None = None,
              groove_spacing: float | None = None, pothole_depth: float | None = None,
-             friction: float | None = None) -> Course:
+             friction: float | None = None, groove_width: float | None = None) -> Course:
         """This course at a curriculum level: each given value replaces the course's own (None keeps it).
 
-        ``slope_deg`` applies first (:meth:`with_slope`'s foothold rule included), then ``groove_depth`` and
-        ``groove_spacing`` set the grooves of every grooved segment (:func:`~climb.segments.is_grooved`) and
-        ``pothole_depth`` the depth of every pothole; ``friction`` the terrain friction. Segments without
-        grooves or potholes are left alone. The course is laid out once, whatever the number of changes.
+        ``slope_deg`` applies first (:meth:`with_slope`'s foothold rule included), then ``groove_depth``,
+        ``groove_width`` and ``groove_spacing`` set the grooves of every grooved segment
+        (:func:`~climb.segments.is_grooved`) and ``pothole_depth`` the depth of every pothole; ``friction``
+        the terrain friction. Segments without grooves or potholes are left alone. The course is laid out
+        once, whatever the number of changes.
         """
         segs = self.segments
         parts = []
@@ -179,10 +180,11 @@ class Course:
             check_range("slope_deg", slope_deg, -90.0, 90.0, hi_open=True)
             segs = tuple(s.with_angle(float(slope_deg)) for s in segs)
             parts.append(f"{float(slope_deg):g}deg")
-        if groove_depth is not None or groove_spacing is not None or pothole_depth is not None:
-            segs = tuple(with_cuts(s, groove_depth, groove_spacing, pothole_depth) for s in segs)
-            cuts = (("groove_depth", groove_depth), ("groove_spacing", groove_spacing),
-                    ("pothole_depth", pothole_depth))
+        cuts = (("groove_depth", groove_depth), ("groove_width", groove_width),
+                ("groove_spacing", groove_spacing), ("pothole_depth", pothole_depth))
+        if any(v is not None for _, v in cuts):
+            segs = tuple(with_cuts(s, groove_depth, groove_spacing, pothole_depth, groove_width)
+                         for s in segs)
             parts += [f"{k}={v:g}" for k, v in cuts if v is not None]
         if not parts and friction is None:
             return self

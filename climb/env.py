@@ -49,9 +49,11 @@ Time limits are the registration's ``max_episode_steps`` (truncation, never term
 * ``"friction"``: float in (0, 10]: terrain friction (default: the course's, 1.5). ``None`` restores it.
 * ``"groove_depth"``: float in (0, 0.45] m: the depth of every groove (grooved slopes, and potholes
   segments with grooves), applied after ``slope_deg`` (so it overrides the foothold rule's depth).
-* ``"groove_spacing"``: float in (w, 100] m, w the widest groove of the course at its current slope:
-  the spacing of those grooves. Changing it changes the number of grooves, hence the terrain's
-  structure: such a level is compiled (below).
+* ``"groove_width"``: float in (0, 2] m and below the grooves' spacing: the width of every groove
+  (along the surface), applied after ``slope_deg`` like ``groove_depth``.
+* ``"groove_spacing"``: float in (w, 100] m, w the widest groove of the course at its current slope
+  (or ``groove_width``): the spacing of those grooves. Changing it changes the number of grooves, hence
+  the terrain's structure: such a level is compiled (below).
 * ``"pothole_depth"``: float in (0, 0.45] m: the depth of every pothole.
 * ``"start_x"``: float: spawn x (``None`` restores the course's ``spawn_x``).
 
@@ -61,8 +63,8 @@ no segment for (``groove_depth`` on ``slope-18``; also a kept one after a ``"cou
 level as it was. A curriculum level is such a dict, e.g. ``{"slope_deg": 18.0, "friction": 0.8}``.
 
 Level changes are cheap: a level whose terrain has the structure of the current one (the same boxes
-in the same roles: a new slope angle, friction, groove or pothole depth) moves the terrain geoms of
-the env's own model in place (:func:`climb.terrain.edit_terrain`: the same model fields and the same
+in the same roles: a new slope angle, friction, groove width or depth, pothole depth) moves the terrain
+geoms of the env's own model in place (:func:`climb.terrain.edit_terrain`: the same model fields and the same
 trajectories as a fresh compile of that level), without compiling. A level of another structure (another
 course, or a ``groove_spacing`` that changes the number of grooves) is compiled (cached per course
 variant, :func:`climb.terrain.compile_course`), and the env keeps the models of its last
@@ -100,13 +102,14 @@ _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mj
 _SLOPED_KINDS = ("slope", "grooved-slope", "potholes")
 #: Torso height above the local surface at spawn (the Ant-v5 model's initial 0.75 m).
 SPAWN_CLEARANCE = 0.75
-RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "groove_depth", "groove_spacing", "pothole_depth",
-                     "start_x")
+RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "groove_depth", "groove_width", "groove_spacing",
+                     "pothole_depth", "start_x")
 #: The continuous level options: (low, high, low end open, high end open) of each.
 LEVEL_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "slope_deg": (-90.0, 90.0, True, True),
     "friction": (0.0, 10.0, True, False),
     "groove_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
+    "groove_width": (0.0, 2.0, True, False),
     "groove_spacing": (0.0, 100.0, True, False),
     "pothole_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
 }
@@ -137,18 +140,25 @@ def _course_level(base: Course, level: dict[str, float | None]) -> Course:
     """``base`` at ``level`` (the continuous options, each a checked value or None), or ValueError naming
     the option and the course when the course has nothing that option could change."""
     grooved = [s for s in base.segments if is_grooved(s)]
-    for name in ("groove_depth", "groove_spacing"):
+    for name in ("groove_depth", "groove_width", "groove_spacing"):
         if level[name] is not None and not grooved:
             raise ValueError(f"{name}: course {base.name!r} has no grooved segment (a grooved slope, or "
                              f"potholes with grooves); allowed: None")
     if level["pothole_depth"] is not None and not any(s.kind == "potholes" for s in base.segments):
         raise ValueError(f"pothole_depth: course {base.name!r} has no potholes; allowed: None")
-    spacing, slope = level["groove_spacing"], level["slope_deg"]
-    if spacing is not None:
-        widest = max((s if slope is None else s.with_angle(slope)).groove_width for s in grooved)
-        if spacing <= widest:
-            raise ValueError(f"groove_spacing: {spacing!r} is outside ({widest:g}, 100]: the grooves of "
-                             f"course {base.name!r} are {widest:g} m wide")
+    spacing, width, slope = level["groove_spacing"], level["groove_width"], level["slope_deg"]
+    if grooved and (spacing is not None or width is not None):
+        at_slope = [s if slope is None else s.with_angle(slope) for s in grooved]
+        if spacing is not None:
+            widest = width if width is not None else max(s.groove_width for s in at_slope)
+            if spacing <= widest:
+                raise ValueError(f"groove_spacing: {spacing!r} is outside ({widest:g}, 100]: the grooves of "
+                                 f"course {base.name!r} are {widest:g} m wide")
+        else:
+            closest = min(s.groove_spacing for s in at_slope)
+            if width >= closest:
+                raise ValueError(f"groove_width: {width!r} is outside (0, {closest:g}): the grooves of "
+                                 f"course {base.name!r} are {closest:g} m apart")
     return base.vary(**level)
 
 

@@ -332,7 +332,7 @@ def is_grooved(seg: Segment) -> bool:
 
 
 def with_cuts(seg: Segment, groove_depth: float | None = None, groove_spacing: float | None = None,
-              pothole_depth: float | None = None) -> Segment:
+              pothole_depth: float | None = None, groove_width: float | None = None) -> Segment:
     """``seg`` with its grooves (if it has any) and potholes (if it is :class:`Potholes`) changed.
 
     None keeps a value; the segment's own validation applies (e.g. grooves narrower than their spacing).
@@ -343,6 +343,8 @@ def with_cuts(seg: Segment, groove_depth: float | None = None, groove_spacing: f
             changes["groove_depth"] = float(groove_depth)
         if groove_spacing is not None:
             changes["groove_spacing"] = float(groove_spacing)
+        if groove_width is not None:
+            changes["groove_width"] = float(groove_width)
     if seg.kind == "potholes" and pothole_depth is not None:
         changes["depth"] = float(pothole_depth)
     return replace(seg, **changes) if changes else seg

@@ -69,6 +69,7 @@ IN_PLACE = [
     ("slope-18", {}, {"slope_deg": -15.0}),
     ("grooved-18", {}, {"slope_deg": 40.0}),  # the foothold rule: wider, deeper grooves
     ("grooved-18", {"slope_deg": 9.0}, {"slope_deg": 22.5, "groove_depth": 0.2, "friction": 0.5}),
+    ("grooved-18", {"slope_deg": 30.0}, {"slope_deg": 33.0, "groove_depth": 0.2, "groove_width": 0.25}),
     ("multi-slope-potholes", {}, {"slope_deg": 12.0, "pothole_depth": 0.35}),
 ]
 
@@ -202,6 +203,12 @@ def test_groove_and_pothole_options_change_the_course_and_none_restores_it():
     s_mid = g.cuts()[2][0] + 0.5 * g.groove_width
     x = env.course.segment_bounds(1)[0] + s_mid * math.cos(math.radians(40.0))
     assert env.course.surface_height(x) - env.course.height(x) > 0.12  # the groove is there
+    env.reset(seed=0, options={"slope_deg": 33.0, "groove_depth": 0.2, "groove_width": 0.25})
+    g = env.course.segments[1]
+    assert (g.angle_deg, g.groove_width, g.groove_depth, g.groove_spacing) == (33.0, 0.25, 0.2, 0.5)
+    assert env.course.name == "grooved-18@33deg,groove_depth=0.2,groove_width=0.25"
+    env.reset(seed=0, options={"groove_width": None, "groove_depth": None})  # back to the foothold rule
+    assert (env.course.segments[1].groove_width, env.course.segments[1].groove_depth) == (0.2, 0.1)
 
 
 @pytest.mark.parametrize("options, match", [
@@ -211,6 +218,9 @@ def test_groove_and_pothole_options_change_the_course_and_none_restores_it():
     ({"groove_spacing": 200.0}, r"groove_spacing: 200.0 is outside \(0, 100\]"),
     ({"groove_spacing": 0.2}, r"groove_spacing: 0.2 is outside \(0.2, 100\]"),
     ({"groove_spacing": 0.25, "slope_deg": 40.0}, r"groove_spacing: 0.25 is outside \(0.3, 100\]"),
+    ({"groove_spacing": 0.35, "groove_width": 0.4}, r"groove_spacing: 0.35 is outside \(0.4, 100\]"),
+    ({"groove_width": 0.5}, r"groove_width: 0.5 is outside \(0, 0.5\): the grooves of course 'grooved-18'"),
+    ({"groove_width": 2.5}, r"groove_width: 2.5 is outside \(0, 2\]"),
     ({"groove_depth": "deep"}, r"groove_depth: 'deep' is not a number"),
     ({"friction": True}, r"friction: True is not a number"),
     ({"pothole_depth": 0.3}, r"pothole_depth: course 'grooved-18' has no potholes"),
@@ -230,7 +240,7 @@ def test_bad_level_options_are_refused_and_leave_the_level_as_it_was(options, ma
 
 def test_groove_options_on_a_course_without_grooves_name_the_option_and_the_course():
     env = ClimbAntEnv(course="slope-18")
-    for name in ("groove_depth", "groove_spacing"):
+    for name in ("groove_depth", "groove_width", "groove_spacing"):
         with pytest.raises(ValueError, match=f"{name}: course 'slope-18' has no grooved segment"):
             env.reset(options={name: 0.3})
     own = Course((Flat(2.0), Potholes(4.0, count=1, hole_length=0.5, depth=0.2)), name="holes")
