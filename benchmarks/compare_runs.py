@@ -8,7 +8,8 @@
 writes ``compare_3m.md`` (a table, every number read from the event files) and ``compare_3m.png``
 (training return, deterministic evaluation's max distance and max height, the curriculum level).
 ``--until`` cuts every run at that env step, so that arms of another length compare at the same budget;
-``--level`` names the level value (e.g. the target slope) whose evaluation statistics get columns.
+``--level`` names the level value (e.g. the target slope) whose evaluation statistics get columns, or a
+level's name where two levels share a value (``--level "36,groove_depth=0.2"``: the tag's last part).
 Seeds of one arm: label the runs ``ARM:SEED`` (e.g. ``--run "polyrl:0=runs/p0" --run "polyrl:1=runs/p1"``)
 and pass ``--aggregate``: the table gains one row per arm with the mean over its runs (and the lowest and
 highest of each column), and the picture draws each arm in one colour.
@@ -84,7 +85,15 @@ def fixed_level_value(run_dir: Path) -> float | None:
     return float(value) if isinstance(value, int | float) else None
 
 
-def summary(label: str, scalars, level: float | None, fixed: float | None = None,
+def level_arg(text: str) -> float | str:
+    """``--level``: a value (``36``) or a level's name (``36,groove_depth=0.2``)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def summary(label: str, scalars, level: float | str | None, fixed: float | None = None,
             wall: float | None = None) -> dict[str, float | str]:
     """One table row; ``wall``: the run's minutes (:func:`wall_minutes`), else the span of its points."""
     steps = [s for points in scalars.values() for s, _, _ in points]
@@ -107,7 +116,7 @@ def summary(label: str, scalars, level: float | None, fixed: float | None = None
         "train: level mean (last)": _last(scalars, tags.CURRICULUM_LEVEL_MEAN),
     }
     if level is not None:
-        key = f"{level:g}"
+        key = level if isinstance(level, str) else f"{level:g}"
         plain = fixed == level  # a run fixed at this level evaluates only there, under the plain tags
 
         def at(stat: str) -> str:
@@ -214,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--run", action="append", required=True, metavar="LABEL=RUN_DIR")
     parser.add_argument("--until", type=int, default=None, help="cut every run at this env step")
-    parser.add_argument("--level", type=float, default=None, help="level value with its own eval columns")
+    parser.add_argument("--level", type=level_arg, default=None,
+                        help="level value (or name) with its own eval columns")
     parser.add_argument("--out", type=Path, required=True, help="output path without suffix (.md and .png)")
     parser.add_argument("--title", default=None)
     parser.add_argument("--aggregate", action="store_true",

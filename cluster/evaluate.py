@@ -40,7 +40,7 @@ from cluster.build import (
 from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from cluster.config import config_from_dict
 from cluster.video import write_mp4
-from curricula.base import level_value
+from curricula.base import level_names, level_value
 
 #: Frame size of the videos: small enough to render quickly with software EGL, big enough to watch.
 VIDEO_WIDTH, VIDEO_HEIGHT = 480, 360
@@ -289,12 +289,13 @@ def evaluate_levels(cfg, weights: dict, episodes: int, levels: list[dict]) -> di
 
 def eval_scalars(result: dict[str, Any], value_key: str) -> dict[str, float]:
     """TensorBoard scalars of :func:`evaluate_levels`: the means under ``eval/<stat>``, with several levels
-    also each level's under ``eval/<stat>/<value>`` and the highest level climbed (success >= 0.5)."""
+    also each level's under ``eval/<stat>/<name>`` (its value, and what tells it from another level of
+    that value: ``curricula.base.level_names``) and the highest level climbed (success >= 0.5)."""
     out = {tags.EVAL_STAT_TAGS[k]: v for k, v in result["mean"].items()}
     if len(result["levels"]) > 1:
-        for level, means in result["levels"]:
-            value = level_value(level, value_key)
-            out.update({tags.eval_level_tag(k, value): v for k, v in means.items()})
+        names = level_names([level for level, _ in result["levels"]], value_key)
+        for (_, means), name in zip(result["levels"], names, strict=True):
+            out.update({tags.eval_level_tag(k, name): v for k, v in means.items()})
     climbed = [level_value(level, value_key) for level, means in result["levels"]
                if means.get("success", 0.0) >= 0.5]
     if climbed:

@@ -107,7 +107,9 @@ class Run:
         self._restarts_at_start = self.counters.worker_restarts
         self.last_checkpoint = setup.last_checkpoint
         self.curriculum = make_run_curriculum(self.cfg)
-        self.level_stats = LevelStats(self.cfg.curriculum.value_key, bin_width=self.curriculum.value_bin)
+        ladder = () if self.curriculum.value_bin else self.curriculum.all_levels()
+        self.level_stats = LevelStats(self.cfg.curriculum.value_key, bin_width=self.curriculum.value_bin,
+                                      levels=ladder)
         self.transfer = setup.transfer
         self.frozen: list[str] = []
         self.learner, self.pool = None, None

@@ -32,14 +32,21 @@ CURRICULUM_HIGHEST_PASSED = "curriculum/highest_passed"
 CURRICULUM_PREFIX = "curriculum/"
 
 
-def curriculum_success_tag(value: float) -> str:
-    """Success rate of the last episodes at the level of this value: ``curriculum/success_rate/18``."""
-    return f"{CURRICULUM_PREFIX}success_rate/{value:g}"
+def _level(level: float | str) -> str:
+    return level if isinstance(level, str) else f"{level:g}"
 
 
-def curriculum_first_passed_tag(value: float) -> str:
-    """Written once, when an episode at this level first succeeds; its value is that env step."""
-    return f"{CURRICULUM_PREFIX}first_passed_step/{value:g}"
+def curriculum_success_tag(level: float | str) -> str:
+    """Success rate of the last episodes at the level of this value or name (``curricula.base.level_names``:
+    the value, and the options that tell two levels of one value apart): ``curriculum/success_rate/18``,
+    ``curriculum/success_rate/36,groove_depth=0.2``."""
+    return f"{CURRICULUM_PREFIX}success_rate/{_level(level)}"
+
+
+def curriculum_first_passed_tag(level: float | str) -> str:
+    """Written once, when an episode at this level (value or name) first succeeds; its value is that env
+    step."""
+    return f"{CURRICULUM_PREFIX}first_passed_step/{_level(level)}"
 
 
 def curriculum_metric_tag(name: str) -> str:
@@ -75,9 +82,10 @@ EVAL_MAX_LEVEL_CLIMBED = "eval/max_level_climbed"
 """The highest evaluated level value at which at least half of the evaluation episodes succeeded."""
 
 
-def eval_level_tag(stat: str, value: float) -> str:
-    """An evaluation statistic at one of the curriculum's evaluation levels: ``eval/success_rate/36``."""
-    return f"{EVAL_STAT_TAGS[stat]}/{value:g}"
+def eval_level_tag(stat: str, level: float | str) -> str:
+    """An evaluation statistic at one of the curriculum's evaluation levels, by value or name (as
+    :func:`curriculum_success_tag`): ``eval/success_rate/36``."""
+    return f"{EVAL_STAT_TAGS[stat]}/{_level(level)}"
 
 
 EVAL_STAT_TAGS: dict[str, str] = {

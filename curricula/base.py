@@ -18,7 +18,7 @@ import numbers
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["Curriculum", "EpisodeRecord", "check_env_index", "level_value"]
+__all__ = ["Curriculum", "EpisodeRecord", "check_env_index", "level_names", "level_value"]
 
 #: One finished episode as the driver hands it over: a dict with at least ``env_id`` (the global env id,
 #: ``worker_index * envs_per_worker + k``), ``level`` (the reset options it ran at), ``return``,
@@ -34,6 +34,27 @@ def level_value(level: dict[str, Any], key: str) -> float:
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
         return float(value)
     return 0.0
+
+
+def _option_text(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, numbers.Real) and not isinstance(value, bool) else str(value)
+
+
+def level_names(levels: Sequence[dict[str, Any]], key: str) -> list[str]:
+    """A name per level, for tags and reports: its value (``36``, the ``key`` option as ``{:g}``), and where
+    other levels of ``levels`` share that value, the options in which they differ
+    (``36,groove_depth=0.2`` next to ``36``), so that two rungs of one slope get curves of their own.
+    Equal levels get equal names."""
+    values = [level_value(level, key) for level in levels]
+    missing = object()
+    names = []
+    for level, value in zip(levels, values, strict=True):
+        group = [other for other, v in zip(levels, values, strict=True) if v == value]
+        differing = sorted({k for other in group for k in other if k != key
+                            and len({repr(o.get(k, missing)) for o in group}) > 1})
+        suffix = "".join(f",{k}={_option_text(level[k])}" for k in differing if k in level)
+        names.append(f"{value:g}{suffix}")
+    return names
 
 
 class Curriculum(abc.ABC):

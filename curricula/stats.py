@@ -2,8 +2,10 @@
 
 The driver logs them under ``curriculum/``: the success rate at each level over its last ``window``
 episodes, and the env step at which an episode at a level first succeeded ("first passed"), so a
-curve shows when the Ant first reached the top of each slope. Levels are grouped by their value
-(``value_key``, e.g. the slope), rounded to ``bin_width`` when it is positive (continuous levels).
+curve shows when the Ant first reached the top of each slope. Levels are grouped by name: their value
+(``value_key``, e.g. the slope), rounded to ``bin_width`` when it is positive (continuous levels), and for
+a level of the ladder (``levels``) that shares its value with another, also the options in which they
+differ (:func:`~curricula.base.level_names`: ``36,groove_depth=0.2`` next to ``36``).
 """
 
 from __future__ import annotations
@@ -13,66 +15,99 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from curricula.base import EpisodeRecord, level_value
+from curricula.base import EpisodeRecord, level_names, level_value
 
 __all__ = ["LevelStats"]
 
 
 class LevelStats:
-    """Success rates and first-pass steps by level value.
+    """Success rates and first-pass steps by level name.
 
     Args:
         value_key: the level option that names a level (``slope_deg``).
         window: episodes per level that its success rate is taken over, >= 1.
         bin_width: group values into bins of this width (0: exact values, rounded to 1e-6).
+        levels: the curriculum's ladder (``Curriculum.all_levels()``); its levels that share a value get
+            names of their own. Empty for a continuous curriculum (every level by its binned value).
     """
 
-    def __init__(self, value_key: str = "slope_deg", window: int = 100, bin_width: float = 0.0) -> None:
+    def __init__(self, value_key: str = "slope_deg", window: int = 100, bin_width: float = 0.0,
+                 levels: Sequence[dict[str, Any]] = ()) -> None:
         if isinstance(window, bool) or not isinstance(window, int) or window < 1:
             raise ValueError(f"window: {window!r} is outside [1, inf)")
         if not bin_width >= 0:
             raise ValueError(f"bin_width: {bin_width!r} is outside [0, inf)")
         self.value_key, self.window, self.bin_width = value_key, window, float(bin_width)
-        self._recent: dict[float, collections.deque] = {}
-        self.first_passed: dict[float, int] = {}
-        self._new: list[tuple[float, int]] = []
+        names = level_names(levels, value_key)
+        #: (level, name) of the ladder's levels whose name is more than their value
+        self._named = [(dict(level), name) for level, name in zip(levels, names, strict=True)
+                       if name != f"{level_value(level, value_key):g}"]
+        self._recent: dict[str, collections.deque] = {}
+        self._values: dict[str, float] = {}
+        self.first_passed: dict[str, int] = {}
+        self._new: list[tuple[str, int]] = []
 
     def _bin(self, value: float) -> float:
         if self.bin_width > 0:
             return round(round(value / self.bin_width) * self.bin_width, 6)
         return round(value, 6)
 
+    def name_of(self, level: dict[str, Any]) -> tuple[str, float]:
+        """(name, value) under which an episode at ``level`` is counted."""
+        value = self._bin(level_value(level, self.value_key))
+        for named, name in self._named:
+            if named == level:
+                return name, value
+        return f"{value:g}", value
+
     def record(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:
         """Count the episodes (each at the level of its own ``level`` record) at the run's ``env_step``."""
         for ep in episodes:
-            value = self._bin(level_value(ep.get("level") or {}, self.value_key))
-            recent = self._recent.setdefault(value, collections.deque(maxlen=self.window))
+            name, value = self.name_of(ep.get("level") or {})
+            self._values[name] = value
+            recent = self._recent.setdefault(name, collections.deque(maxlen=self.window))
             success = bool(ep.get("success", False))
             recent.append(success)
-            if success and value not in self.first_passed:
-                self.first_passed[value] = int(env_step)
-                self._new.append((value, int(env_step)))
+            if success and name not in self.first_passed:
+                self.first_passed[name] = int(env_step)
+                self._new.append((name, int(env_step)))
 
-    def success_rates(self) -> dict[float, float]:
-        """``{level value: success rate over its last window episodes}`` for the levels seen so far."""
-        return {v: sum(d) / len(d) for v, d in sorted(self._recent.items()) if d}
+    def _order(self, name: str) -> tuple[float, str]:
+        return self._values[name], name
 
-    def newly_passed(self) -> list[tuple[float, int]]:
-        """``(level value, env step)`` of the levels first passed since the last call."""
+    def success_rates(self) -> dict[str, float]:
+        """``{level name: success rate over its last window episodes}`` of the levels seen so far, by
+        value."""
+        return {n: sum(d) / len(d) for n, d in sorted(self._recent.items(), key=lambda i: self._order(i[0]))
+                if d}
+
+    def newly_passed(self) -> list[tuple[str, int]]:
+        """``(level name, env step)`` of the levels first passed since the last call."""
         new, self._new = self._new, []
         return new
 
     @property
     def highest_passed(self) -> float:
         """The highest level value an episode has succeeded at (NaN before any success)."""
-        return max(self.first_passed) if self.first_passed else math.nan
+        return max(self._values[n] for n in self.first_passed) if self.first_passed else math.nan
 
     def state_dict(self) -> dict[str, Any]:
-        return {"recent": [[v, [bool(x) for x in d]] for v, d in sorted(self._recent.items())],
-                "first_passed": [[v, s] for v, s in sorted(self.first_passed.items())]}
+        return {"recent": [[n, [bool(x) for x in d]] for n, d in sorted(self._recent.items())],
+                "first_passed": [[n, s] for n, s in sorted(self.first_passed.items())],
+                "values": [[n, v] for n, v in sorted(self._values.items())]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self._recent = {float(v): collections.deque((bool(x) for x in d), maxlen=self.window)
-                        for v, d in state["recent"]}
-        self.first_passed = {float(v): int(s) for v, s in state["first_passed"]}
+        """A state of this class; one from before level names (keyed by the value: no ``values``) loads
+        with each value as its name."""
+        if "values" in state:
+            self._values = {str(n): float(v) for n, v in state["values"]}
+            key = str
+        else:
+            self._values = {f"{float(v):g}": float(v) for v, _ in [*state["recent"], *state["first_passed"]]}
+
+            def key(v: Any) -> str:
+                return f"{float(v):g}"
+        self._recent = {key(n): collections.deque((bool(x) for x in d), maxlen=self.window)
+                        for n, d in state["recent"]}
+        self.first_passed = {key(n): int(s) for n, s in state["first_passed"]}
         self._new = []
