@@ -147,7 +147,7 @@ def _course_level(base: Course, level: dict[str, float | None]) -> Course:
     if level["pothole_depth"] is not None and not any(s.kind == "potholes" for s in base.segments):
         raise ValueError(f"pothole_depth: course {base.name!r} has no potholes; allowed: None")
     spacing, width, slope = level["groove_spacing"], level["groove_width"], level["slope_deg"]
-    if grooved and (spacing is not None or width is not None):
+    if spacing is not None or width is not None:  # the course has grooves (checked above)
         at_slope = [s if slope is None else s.with_angle(slope) for s in grooved]
         if spacing is not None:
             widest = width if width is not None else max(s.groove_width for s in at_slope)

@@ -99,15 +99,13 @@ class LevelStats:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """A state of this class; one from before level names (keyed by the value: no ``values``) loads
         with each value as its name."""
-        if "values" in state:
-            self._values = {str(n): float(v) for n, v in state["values"]}
-            key = str
-        else:
-            self._values = {f"{float(v):g}": float(v) for v, _ in [*state["recent"], *state["first_passed"]]}
-
-            def key(v: Any) -> str:
-                return f"{float(v):g}"
-        self._recent = {key(n): collections.deque((bool(x) for x in d), maxlen=self.window)
+        if "values" not in state:  # keyed by value
+            seen = [v for v, _ in [*state["recent"], *state["first_passed"]]]
+            state = {"recent": [[f"{float(v):g}", d] for v, d in state["recent"]],
+                     "first_passed": [[f"{float(v):g}", s] for v, s in state["first_passed"]],
+                     "values": [[f"{float(v):g}", float(v)] for v in seen]}
+        self._values = {str(n): float(v) for n, v in state["values"]}
+        self._recent = {str(n): collections.deque((bool(x) for x in d), maxlen=self.window)
                         for n, d in state["recent"]}
-        self.first_passed = {key(n): int(s) for n, s in state["first_passed"]}
+        self.first_passed = {str(n): int(s) for n, s in state["first_passed"]}
         self._new = []
