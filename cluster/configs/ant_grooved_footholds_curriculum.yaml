@@ -1,13 +1,16 @@
-# The headline experiment with the target's footholds on every rung: TRPO on the grooved slope, every env
-# on its own slope (`terrain_levels`), as in ant_grooved_curriculum.yaml, but every level's slope has the
-# 0.3 m deep x 0.3 m wide grooves (every 0.5 m) that the 36 and 45 degree presets have, down to the flat
-# (0 degrees). Why: the fourth 10M run of ant_grooved_curriculum.yaml, whose ladder keeps the shallow notches
-# (0.1 x 0.2 m) of the presets below 36 degrees, stopped at 1-3 m on 36 degrees; its final policy evaluated
-# on a grid of slope x groove geometry (benchmarks/results/grooved_headline/level_grid_lip.md) stops at
-# 1.2-1.8 m on 0.3 x 0.3 m grooves at every slope from 0 to 33 degrees, on the flat as on 36, and gets up
-# to 8 m on 30 degrees with the notches: what it never met was the footholds, not the angle. Here the
-# policy meets them from the first step, where the slope is gentle. Level 36 is the preset grooved-36
-# exactly. Promotion, demotion, the stall rule and the initial std are ant_grooved_curriculum.yaml's.
+# The headline experiment with a ladder that grows the grooves to the target's footholds before it raises
+# the slope: TRPO on the grooved slope, every env on its own level (`terrain_levels`), as in
+# ant_grooved_curriculum.yaml, but at 15 degrees the grooves deepen from the presets' 0.1 x 0.2 m notches to
+# 0.3 m deep x 0.2 m wide, widen to 0.25 and then to the 0.3 x 0.3 m footholds (every 0.5 m) that the 36 and
+# 45 degree presets have, and every steeper rung keeps those footholds (36 is the preset grooved-36 exactly).
+# Why: the fourth 10M run of ant_grooved_curriculum.yaml, whose ladder keeps the notches below 36 degrees,
+# stopped at 1-3 m on 36; its final policy on a grid of slope x groove geometry
+# (benchmarks/results/grooved_headline/level_grid_lip.md) stops at 1.2-1.8 m on 0.3 x 0.3 m grooves at
+# every slope, the flat included, while it climbs on 0.3 m deep x 0.2 m wide ones (9.3 m at 20 degrees)
+# and on 0.1 m deep x 0.3 m wide ones: a groove both deep and wide traps a leg. With the footholds on every
+# rung from the flat (the first version of this file) no env left the flat in 1.6M steps
+# (benchmarks/results/grooved_headline/footholds_flat/). Promotion, demotion, the stall rule and the
+# initial std are ant_grooved_curriculum.yaml's; the 15 degree groove rungs promote at half the course.
 #   climb train configs/ant_grooved_footholds_curriculum.yaml --no-progress
 name: ant_grooved_footholds_curriculum
 env:
@@ -47,9 +50,12 @@ curriculum:
   kind: terrain_levels
   terrain_levels:
     levels:
-      - {slope_deg: 0.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
-      - {slope_deg: 5.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
-      - {slope_deg: 10.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
+      - {slope_deg: 0.0, start_x: 2.0}
+      - {slope_deg: 5.0, start_x: 2.0}
+      - {slope_deg: 10.0, start_x: 2.0}
+      - {slope_deg: 15.0, start_x: 2.0}
+      - {slope_deg: 15.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.2}
+      - {slope_deg: 15.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.25}
       - {slope_deg: 15.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
       - {slope_deg: 20.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
       - {slope_deg: 25.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
@@ -58,7 +64,7 @@ curriculum:
       - {slope_deg: 36.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
       - {slope_deg: 40.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
       - {slope_deg: 45.0, start_x: 2.0, groove_depth: 0.3, groove_width: 0.3}
-    #                 0    5    10   15   20    25    30    33    36    40    45 degrees
-    promote_progress: [0.5, 0.5, 0.5, 0.5, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85]
+    # degrees:         0    5    10   15  15/.2 15/.25 15/.3  20    25    30    33    36    40    45
+    promote_progress: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5,  0.5,  0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85]
     demote_progress: 0.15
     initial_levels: 2
