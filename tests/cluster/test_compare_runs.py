@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
 from pathlib import Path
 
 from torch.utils.tensorboard import SummaryWriter
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.script_module import load_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("compare_runs", ROOT / "benchmarks" / "compare_runs.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["compare_runs"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/compare_runs.py")
 
 
 def _segment(run: Path, steps: range, start: float) -> None:

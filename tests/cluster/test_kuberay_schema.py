@@ -7,15 +7,11 @@ benchmarks/results/kuberay_schema.md (command in docs/cluster.md).
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import yaml
 
-REPO = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("validate_kuberay", REPO / "docker" / "validate_kuberay.py")
-vk = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(vk)
+from tests.script_module import load_script
+
+vk = load_script("docker/validate_kuberay.py")
 
 CRD = """
 apiVersion: apiextensions.k8s.io/v1

@@ -3,22 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-CKPT = ROOT / "benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt"
+from tests.script_module import REPO, load_script
+
+CKPT = REPO / "benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("level_grid", ROOT / "benchmarks" / "level_grid.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["level_grid"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/level_grid.py")
 
 
 def test_groove_specs_are_parsed_and_bad_ones_refused():
