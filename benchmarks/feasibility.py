@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([name, f"{i}: {seg.describe()}"] + measure(name, course, i))
     design = []
     for angle in (36.0, 45.0):
-        for depth, width in ((0.1, 0.2), (0.2, 0.3), (0.3, 0.3)):
+        for depth, width in ((0.1, 0.2), (0.2, 0.3), (0.3, 0.2), (0.3, 0.3)):
             c = Course((Flat(3.0), GroovedSlope(angle, 8.0, 0.5, depth, width), Flat(2.0)), name="check")
             design.append([f"{angle:g} deg, grooves {depth:g} m deep x {width:g} m wide every 0.5 m", "1"]
                           + measure(f"{angle:g} deg grooves {depth}x{width}", c, 1))

@@ -3,8 +3,8 @@
 A curriculum's ladder changes one thing at a time or several; this grid tells which of them the policy has
 not learned. Each cell is ``climb eval CHECKPOINT --level slope_deg=S --level groove_depth=D
 --level groove_width=W`` (``preset``: the course's own grooves at that angle, i.e. the rule of
-``climb.courses.Course.with_slope``: 0.1 m deep x 0.2 m wide below 36 degrees, 0.3 x 0.3 m from 36), the
-same episodes and seeds in every cell. A cell reads ``mean max distance m (best) · successes``.
+``climb.courses.Course.with_slope``: 0.1 m deep x 0.2 m wide below 36 degrees, 0.3 m deep x 0.2 m wide
+from 36), the same episodes and seeds in every cell. A cell reads ``mean max distance m (best) · successes``.
 
     python benchmarks/level_grid.py \\
         benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt \\

@@ -158,7 +158,7 @@ class Course:
     def with_slope(self, angle_deg: float) -> Course:
         """Same course with every slope segment set to ``angle_deg`` (flats, steps unchanged).
 
-        Grooves made by the presets' rule (0.2 x 0.1 m notches below 36 degrees, 0.3 x 0.3 m footholds from
+        Grooves made by the presets' rule (0.2 x 0.1 m notches below 36 degrees, 0.2 x 0.3 m footholds from
         36 degrees on; a preset pothole 0.1 m deeper than its grooves) follow that rule at the new angle, so
         ``grooved-18`` set to 45 degrees has ``grooved-45``'s footholds; other grooves are kept."""
         return self.vary(slope_deg=angle_deg)

@@ -5,7 +5,8 @@
 # third 10M run, promoting at 0.5 everywhere, climbed the whole 30 degree slope and stalled at the lip, which
 # no env had practised; promoting at 0.85 from its 7.86M checkpoint (branch c) first crossed the top of 20
 # and 25 degrees. A rung at 33 degrees with 0.2 m deep grooves sits between 30 (0.2 x 0.1 m notches) and 36
-# (the preset's 0.3 x 0.3 m footholds).
+# (the preset's footholds: 0.3 m deep x 0.2 m wide; until 2026-12-24 0.3 x 0.3 m, on which the first
+# four 10M runs stopped).
 # One that fell short of 15% goes one level easier, and an env past 45 degrees goes back to a random slope
 # so that the easier ones are not forgotten. An episode ends when the Ant has not made 0.1 m of progress
 # for 100 steps (5 s; `stall_steps`), so that standing still at the foot of the slope does not pay (what

@@ -2,7 +2,7 @@
 # the slope: TRPO on the grooved slope, every env on its own level (`terrain_levels`), as in
 # ant_grooved_curriculum.yaml, but at 15 degrees the grooves deepen from the presets' 0.1 x 0.2 m notches to
 # 0.3 m deep x 0.2 m wide, widen to 0.25 and then to the 0.3 x 0.3 m footholds (every 0.5 m) that the 36 and
-# 45 degree presets have, and every steeper rung keeps those footholds (36 is the preset grooved-36 exactly).
+# 45 degree presets had until 2026-12-24 (now 0.3 x 0.2 m), and every steeper rung keeps those footholds.
 # Why: the fourth 10M run of ant_grooved_curriculum.yaml, whose ladder keeps the notches below 36 degrees,
 # stopped at 1-3 m on 36; its final policy on a grid of slope x groove geometry
 # (benchmarks/results/grooved_headline/level_grid_lip.md) stops at 1.2-1.8 m on 0.3 x 0.3 m grooves at

@@ -89,7 +89,7 @@ def test_presets_cover_the_thesis_courses_and_multi_slope_angles():
     # Footholds for the steepest slopes (see the feasibility notes): deeper grooves from 36 degrees.
     assert PRESETS["grooved-27"].segments[1].groove_depth == 0.1
     assert PRESETS["grooved-36"].segments[1].groove_depth == 0.3
-    assert PRESETS["grooved-45"].segments[1].groove_width == 0.3
+    assert PRESETS["grooved-45"].segments[1].groove_width == 0.2  # as wide as the notches: no leg trap
     for seg in PRESETS["multi-slope-potholes"].segments:
         if seg.kind == "potholes" and seg.groove_spacing > 0:
             assert seg.depth > seg.groove_depth

@@ -385,7 +385,8 @@ def test_friction_kwarg_and_reset_option():
 
 
 def test_walking_over_a_deep_groove_is_not_unhealthy():
-    env = ClimbAntEnv(course=PRESETS["grooved-45"], reset_noise_scale=0.0)
+    # 0.3 m wide grooves (the footholds before 2026-12-24): deep under the torso at 45 degrees
+    env = ClimbAntEnv(course=PRESETS["grooved-45"].vary(groove_width=0.3), reset_noise_scale=0.0)
     env.reset(seed=0)
     c = env.course
     x0, _ = c.segment_bounds(1)

@@ -198,8 +198,8 @@ def test_groove_and_pothole_options_change_the_course_and_none_restores_it():
     env = ClimbAntEnv(course="grooved-18")
     env.reset(seed=0, options={"slope_deg": 40.0, "groove_depth": 0.12})
     g = env.course.segments[1]
-    # slope first (the foothold rule gives 0.3 x 0.3 m grooves), then the depth asked for
-    assert (g.angle_deg, g.groove_width, g.groove_depth) == (40.0, 0.3, 0.12)
+    # slope first (the foothold rule gives 0.3 m deep x 0.2 m wide grooves), then the depth asked for
+    assert (g.angle_deg, g.groove_width, g.groove_depth) == (40.0, 0.2, 0.12)
     s_mid = g.cuts()[2][0] + 0.5 * g.groove_width
     x = env.course.segment_bounds(1)[0] + s_mid * math.cos(math.radians(40.0))
     assert env.course.surface_height(x) - env.course.height(x) > 0.12  # the groove is there
@@ -217,7 +217,8 @@ def test_groove_and_pothole_options_change_the_course_and_none_restores_it():
     ({"pothole_depth": -0.1}, r"pothole_depth: -0.1 is outside \(0, 0.45\]"),
     ({"groove_spacing": 200.0}, r"groove_spacing: 200.0 is outside \(0, 100\]"),
     ({"groove_spacing": 0.2}, r"groove_spacing: 0.2 is outside \(0.2, 100\]"),
-    ({"groove_spacing": 0.25, "slope_deg": 40.0}, r"groove_spacing: 0.25 is outside \(0.3, 100\]"),
+    ({"groove_spacing": 0.25, "slope_deg": 40.0, "groove_width": 0.3},
+     r"groove_spacing: 0.25 is outside \(0.3, 100\]"),
     ({"groove_spacing": 0.35, "groove_width": 0.4}, r"groove_spacing: 0.35 is outside \(0.4, 100\]"),
     ({"groove_width": 0.5}, r"groove_width: 0.5 is outside \(0, 0.5\): the grooves of course 'grooved-18'"),
     ({"groove_width": 2.5}, r"groove_width: 2.5 is outside \(0, 2\]"),

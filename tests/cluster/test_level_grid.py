@@ -29,14 +29,14 @@ def test_groove_specs_are_parsed_and_bad_ones_refused():
 def test_grid_report_from_real_episodes(tmp_path):
     mod = _module()
     out = tmp_path / "grid.md"
-    assert mod.main([str(CKPT), "--slopes", "36", "--grooves", "preset", "0.3x0.3", "0.1x0.2",
+    assert mod.main([str(CKPT), "--slopes", "36", "--grooves", "preset", "0.3x0.2", "0.1x0.2",
                      "--episodes", "1", "--out", str(out)]) == 0
     text = out.read_text()
     assert "Command: `python benchmarks/level_grid.py " in text and "--slopes 36" in text
     row = next(line for line in text.splitlines() if line.startswith("| 36 |"))
     cells = [c.strip() for c in row.strip("|").split("|")][1:]
     assert len(cells) == 3 and all(c.endswith("/1") for c in cells)
-    # 36 degrees' preset grooves are 0.3 x 0.3 m: the same terrain, the same deterministic episode
+    # 36 degrees' preset grooves are 0.3 m deep x 0.2 m wide: the same terrain, the same deterministic episode
     assert cells[0] == cells[1]
     assert cells[2] != cells[0]  # the shallow notches of the gentler slopes are another terrain
 
