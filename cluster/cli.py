@@ -2,7 +2,8 @@
 
 Subcommands::
 
-    climb train CONFIG [--set KEY=VALUE ...] [--address ADDR] [--logdir DIR] [--resume RUN] [--no-progress]
+    climb train CONFIG [--set KEY=VALUE ...] [--address ADDR] [--logdir DIR] [--resume RUN [--copy-to DIR]]
+                [--no-progress]
     climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET] [--level KEY=VALUE ...] [--video out.mp4]
                [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
@@ -86,6 +87,28 @@ def resolve_run_dir(cfg: Any, resume: str | None) -> tuple[Path, Path | None]:
     return run_dir, None
 
 
+def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
+    """Copy the run folder ``run_dir`` to the new folder ``dest`` and return (dest, the copy of ``resume``).
+
+    ``climb train --resume RUN --copy-to DEST`` continues a run in a copy, leaving RUN as it was (a results
+    folder kept in git, a run to branch from twice): a resume writes events, config and checkpoints into its
+    run folder and rotates the old checkpoints out (``checkpoint.keep``). The copy is made under a temporary
+    name next to ``dest`` and renamed at the end, so an interrupted copy never looks like a run folder.
+    """
+    import shutil
+
+    if dest.exists():
+        raise _UsageError(f"--copy-to {dest}: already exists; name a new folder")
+    if dest.resolve().is_relative_to(run_dir.resolve()):
+        raise _UsageError(f"--copy-to {dest}: inside the run folder {run_dir}; name a folder outside it")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    partial = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
+    shutil.rmtree(partial, ignore_errors=True)
+    shutil.copytree(run_dir, partial, symlinks=True)
+    partial.rename(dest)
+    return dest, dest / resume.relative_to(run_dir)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from cluster.build import check_env
     from cluster.checkpoint import checkpoint_info
@@ -98,6 +121,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.logdir is not None:
         cfg = dataclasses.replace(cfg, logging=dataclasses.replace(cfg.logging, logdir=str(args.logdir)))
     run_dir, resume = resolve_run_dir(cfg, args.resume)
+    if args.copy_to is not None and resume is None:
+        raise _UsageError("--copy-to needs --resume RUN (the run to copy and continue)")
     if resume is not None:
         checkpoint_info(resume)  # a truncated/foreign file fails here with a clear message, before Ray starts
     else:
@@ -108,6 +133,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         print(f"climb: note: --logdir is ignored with --resume (the run continues in {run_dir})",
               file=sys.stderr)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
+    if args.copy_to is not None:
+        run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
     run_dir.mkdir(parents=True, exist_ok=True)
     config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
     if config_file.is_file() and config_file.read_text() != text:
@@ -238,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--logdir", default=None, help="parent folder of run folders (overrides logging.logdir)")
     p.add_argument("--resume", default=None, metavar="RUN",
                    help="run folder or checkpoint to resume (continues in that run folder)")
+    p.add_argument("--copy-to", default=None, metavar="DIR",
+                   help="with --resume: copy the run folder to the new folder DIR and continue there, "
+                        "leaving RUN as it was")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
     p.set_defaults(func=_cmd_train)
 

@@ -159,6 +159,20 @@ def test_train_resume_from_a_corrupted_checkpoint_fails_before_ray(capsys, tmp_p
     _assert_one_line_error(code, err, "no checkpoint")
 
 
+def test_copy_to_is_refused_without_resume_or_onto_a_folder(capsys, tmp_path, no_training):
+    run = tmp_path / "runs" / "r1"
+    save_checkpoint(run, 3, {"counters": {"total_steps": 10}})
+    code, _, err = _run(["train", str(TINY), "--copy-to", str(tmp_path / "new")], capsys)
+    _assert_one_line_error(code, err, "--copy-to needs --resume")
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    code, _, err = _run(["train", str(TINY), "--resume", str(run), "--copy-to", str(taken)], capsys)
+    _assert_one_line_error(code, err, "already exists")
+    code, _, err = _run(["train", str(TINY), "--resume", str(run), "--copy-to", str(run / "sub")], capsys)
+    _assert_one_line_error(code, err, "inside the run folder")
+    assert not (tmp_path / "new").exists() and not (run / "sub").exists()
+
+
 def test_eval_errors_are_one_line(capsys, tmp_path):
     code, _, err = _run(["eval", str(tmp_path / "nothing.pt")], capsys)
     _assert_one_line_error(code, err, "does not exist")
@@ -270,6 +284,21 @@ def test_train_eval_resume_through_the_cli(ray_two_cpus, tmp_path, capsys):
     assert state["counters"]["total_steps"] == 512 and state["counters"]["resumes"] == 1
     steps = [s for s, _ in read_scalars(run)[tags.EPISODIC_RETURN]]
     assert steps == [128, 256, 384, 512]  # the curve continues, no restart at 0
+
+    # --copy-to: the run continues in a copy, the folder it came from stays as it was
+    def files(folder):
+        return {str(f.relative_to(folder)): f.read_bytes() for f in folder.rglob("*") if f.is_file()}
+
+    before = files(run)
+    copy = tmp_path / "branches" / "b1"
+    code, out, err = _run(["train", str(TINY), "--resume", str(run), "--copy-to", str(copy), "--no-progress",
+                           "--set", "train.total_steps=768"], capsys)
+    assert code == 0, err
+    assert f"run folder {copy} (resuming {copy / 'checkpoints' / last.name})" in out
+    assert files(run) == before
+    assert load_checkpoint(latest_checkpoint(copy))["counters"]["total_steps"] == 768
+    assert [s for s, _ in read_scalars(copy)[tags.EPISODIC_RETURN]] == [128, 256, 384, 512, 640, 768]
+    assert sorted(p.name for p in copy.parent.iterdir()) == ["b1"]  # no partial copy left beside it
 
 
 def test_value_errors_found_later_are_one_line_unless_debugging(capsys, monkeypatch, tmp_path):
