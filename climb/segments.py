@@ -58,9 +58,9 @@ def check_int(name: str, value: Any, lo: int, hi: int) -> int:
 #: Grooves on the presets below 36 degrees: every 0.5 m a notch 0.2 m wide (fits a 0.08 m-radius Ant foot)
 #: and 0.1 m deep.
 GROOVE = {"groove_spacing": 0.5, "groove_depth": 0.1, "groove_width": 0.2}
-#: Deeper grooves (footholds) from 36 degrees on, as wide as the shallow ones: with them a crouching Ant
-#: under a fixed-posture PD controller creeps less on 36-45 degrees than on the shallow grooves (a modest
-#: effect; benchmarks/results/feasibility.md, design check). Until 2026-12-24 they were also 0.3 m wide:
+#: Deeper grooves (footholds) from 36 degrees on, as wide as the shallow ones. The Ant holds on them as on
+#: the shallow ones (benchmarks/results/feasibility.md, design check: a crouching Ant creeps at 36 degrees,
+#: stays at 45; docs/environments.md, Feasibility). Until 2026-12-24 they were also 0.3 m wide:
 #: a groove both that deep and that wide traps a leg, so that a policy that climbs 0.3 m deep x 0.2 m wide
 #: grooves stops at the first 0.3 x 0.3 m one on any slope (benchmarks/results/grooved_headline/
 #: level_grid_lip_depth_width.md, docs/results.md).
