@@ -8,7 +8,8 @@
 # Sized for a laptop: 2 rollout workers x 4 envs (plus the learner), one TRPO update per 16384 steps.
 # See README "Results" for what this budget reaches here; the full experiment is
 #   climb train configs/default.yaml --set train.total_steps=10000000
-# (about an hour per 10M steps at ~3000 env steps/s on two cores). In TensorBoard: curriculum/level_mean,
+# (about 80 minutes per 10M steps at the ~2000 env steps/s the 4M run made on a 2-core Xeon VM; about twice
+# that on a 2-core EPYC VM at 1000-1500 steps/s). In TensorBoard: curriculum/level_mean,
 # curriculum/success_rate/*, charts/max_distance, eval/max_level_climbed.
 name: default_climb_trpo
 
