@@ -57,6 +57,14 @@ Time limits are the registration's ``max_episode_steps`` (truncation, never term
 * ``"pothole_depth"``: float in (0, 0.45] m: the depth of every pothole.
 * ``"start_x"``: float: spawn x (``None`` restores the course's ``spawn_x``).
 
+Each continuous option (``slope_deg``, ``friction``, ``groove_depth``, ``groove_width``, ``groove_spacing``,
+``pothole_depth``) also takes a range ``[low, high]``: every reset then draws the value uniformly from it
+with the env's own generator (terrain randomized within a level, as legged_gym randomizes friction and
+terrain per episode), until an option replaces it. A range is checked at both ends, and every corner of a
+level's ranges must fit the course (``groove_width`` at its widest below ``groove_spacing`` at its
+narrowest). A range of ``groove_spacing`` changes the terrain's structure from episode to episode: each
+draw is compiled (about 5 ms, cached) instead of edited in place.
+
 Each ``None`` restores the course's own value. A value outside its range, an option the course has
 no segment for (``groove_depth`` on ``slope-18``; also a kept one after a ``"course"`` switch: pass
 ``None`` with it) or an unknown key raises ``ValueError`` naming the option, and leaves the env's
@@ -129,6 +137,28 @@ def _check_level_value(name: str, v: Any) -> float:
         rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
         raise ValueError(f"{name}: {v!r} is not a number; allowed: {rng} or None")
     return check_range(name, v, lo, hi, lo_open=lo_open, hi_open=hi_open)
+
+
+def _check_level_option(name: str, v: Any) -> float | tuple[float, float]:
+    """A level option's checked value: a number, or a range ``[low, high]`` (both ends in the option's
+    range, low <= high) that every reset draws a value from."""
+    if isinstance(v, (list, tuple)):
+        if len(v) != 2:
+            raise ValueError(f"{name}: {v!r} is neither a number nor a range [low, high]")
+        lo, hi = (_check_level_value(name, x) for x in v)
+        if lo > hi:
+            raise ValueError(f"{name}: the range {list(v)!r} has low > high")
+        return (lo, hi) if lo < hi else lo
+    return _check_level_value(name, v)
+
+
+def _corners(level: dict[str, Any]) -> list[dict[str, float | None]]:
+    """Every corner of a level's ranges (all of them at either end): what a draw can come closest to."""
+    out: list[dict[str, float | None]] = [{}]
+    for name, v in level.items():
+        ends = v if isinstance(v, tuple) else (v,)
+        out = [{**c, name: e} for c in out for e in ends]
+    return out
 
 
 def _check_start_x(x0: float, course: Course) -> None:
@@ -216,15 +246,17 @@ class ClimbAntEnv(gymnasium.Env):
         fps = int(round(1.0 / (0.01 * self.cfg.frame_skip)))
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": fps}
         self._base_course = self._own_course = get_course(course)
-        self._level: dict[str, float | None] = dict.fromkeys(LEVEL_RANGES)
+        self._level: dict[str, float | tuple[float, float] | None] = dict.fromkeys(LEVEL_RANGES)
         for name, v in (("slope_deg", slope_deg), ("friction", friction)):
-            self._level[name] = None if v is None else _check_level_value(name, v)
+            self._level[name] = None if v is None else _check_level_option(name, v)
         self._variants: OrderedDict[tuple, Course] = OrderedDict()
         # models of other terrain structures seen before: signature -> (compiled copy, its data, its course)
         self._models: OrderedDict[tuple, tuple[CompiledCourse, mujoco.MjData, Course]] = OrderedDict()
         self._start_x = self.cfg.start_x
         self._renderer = None
-        self._load_course(self._course_variant(self._base_course, self._level))
+        for corner in _corners(self._level):
+            self._course_variant(self._base_course, corner)  # every draw of a range fits the course
+        self._load_course(self._course_variant(self._base_course, self._draw(self._level)))
 
         n_obs = 27 + 1 + self.cfg.n_terrain_samples + (78 if self.cfg.include_cfrc_ext_in_observation else 0)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
@@ -327,16 +359,26 @@ class ClimbAntEnv(gymnasium.Env):
         level = dict(self._level)
         for name in LEVEL_RANGES.keys() & options.keys():
             v = options[name]
-            level[name] = None if v is None else _check_level_value(name, v)
+            level[name] = None if v is None else _check_level_option(name, v)
         start_x = self._start_x
         if "start_x" in options:
             start_x = options["start_x"]
             if start_x is not None and (isinstance(start_x, bool) or not isinstance(start_x, (int, float))):
                 raise ValueError(f"start_x={start_x!r} must be a number in [-2, course length) or None")
-        course = self._course_variant(base, level)  # also checks kept values against a new course
-        _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
+        for corner in _corners(level):  # also checks kept values against a new course
+            course = self._course_variant(base, corner)
+            _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
         self._base_course, self._level, self._start_x = base, level, start_x
-        self._load_course(course)
+
+    @property
+    def _ranged(self) -> bool:
+        return any(isinstance(v, tuple) for v in self._level.values())
+
+    def _draw(self, level: dict[str, Any]) -> dict[str, float | None]:
+        """``level`` with each range replaced by a uniform draw from the env's generator (in
+        ``LEVEL_RANGES`` order, so a seed gives the same terrains)."""
+        rng = self.np_random
+        return {name: float(rng.uniform(*v)) if isinstance(v, tuple) else v for name, v in level.items()}
 
     def _episode_reset_state(self) -> None:
         self._max_height = -np.inf
@@ -355,6 +397,8 @@ class ClimbAntEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._apply_options(options)
+        if options or self._ranged:
+            self._load_course(self._course_variant(self._base_course, self._draw(self._level)))
         course = self.course
         x0 = course.spawn_x if self._start_x is None else float(self._start_x)
         _check_start_x(x0, course)

@@ -284,3 +284,67 @@ def test_progress_is_the_furthest_fraction_of_the_course_reached():
     mujoco.mj_forward(env.model, env.data)
     _, _, terminated, _, info = env.step(np.zeros(8))
     assert terminated and info["success"] and info["progress"] == 1.0
+
+
+# ------------------------------------------------------------------ ranges: terrain drawn at every reset
+RANGES = {"groove_depth": [0.1, 0.3], "groove_width": [0.15, 0.25], "groove_spacing": [0.4, 0.7],
+          "friction": [1.0, 1.5]}
+
+
+def _grooves(env: ClimbAntEnv) -> tuple[float, float, float, float]:
+    seg = next(s for s in env.course.segments if s.kind == "grooved-slope")
+    return seg.groove_depth, seg.groove_width, seg.groove_spacing, env.course.friction
+
+
+def test_ranges_draw_a_terrain_at_every_reset_within_them_and_the_same_per_seed():
+    def draws(seed):
+        env = ClimbAntEnv(course="grooved-18")
+        env.reset(seed=seed, options={"slope_deg": 20.0, **RANGES})
+        out = [_grooves(env)] + [(env.reset(), _grooves(env))[1] for _ in range(5)]
+        # the model is the drawn terrain's: friction reaches MuJoCo, the grooves its geoms
+        lo, hi = env._compiled.terrain_geoms
+        assert np.allclose(env.model.geom_friction[lo:hi, 0], out[-1][3])
+        env.close()
+        return out
+
+    a = draws(3)
+    assert a == draws(3) and a != draws(4)
+    assert len(set(a)) == len(a)  # a new terrain every episode
+    for depth, width, spacing, friction in a:
+        assert 0.1 <= depth <= 0.3 and 0.15 <= width <= 0.25 and 0.4 <= spacing <= 0.7
+        assert 1.0 <= friction <= 1.5
+
+
+def test_a_range_gives_the_physics_of_its_drawn_level_as_a_point():
+    env = ClimbAntEnv(course="grooved-18")
+    env.reset(seed=5, options={"slope_deg": 25.0, "groove_depth": [0.1, 0.3], "friction": [1.0, 1.5]})
+    depth, _, _, friction = _grooves(env)
+    point = ClimbAntEnv(course="grooved-18")
+    point.reset(seed=0, options={"slope_deg": 25.0, "groove_depth": depth, "friction": friction})
+    assert point.course == env.course
+    _assert_same_model(env.model, point.model)
+
+
+def test_a_point_option_replaces_a_range_and_none_restores_the_course():
+    env = ClimbAntEnv(course="grooved-18")
+    env.reset(seed=0, options={"groove_depth": [0.1, 0.3]})
+    env.reset(options={"groove_depth": 0.25})
+    assert [_grooves(env)[0] for _ in range(3) if env.reset()] == [0.25] * 3
+    env.reset(options={"groove_depth": None})
+    assert _grooves(env)[0] == pytest.approx(0.1)  # the preset's
+
+
+@pytest.mark.parametrize("options, words", [
+    ({"groove_depth": [0.3, 0.1]}, "low > high"),
+    ({"friction": [1.0, 1.2, 1.5]}, "neither a number nor a range"),
+    ({"friction": [1.0, 11.0]}, "friction"),
+    ({"groove_width": [0.15, 0.45], "groove_spacing": [0.4, 0.7]}, "groove_spacing"),  # widest vs narrowest
+])
+def test_a_bad_range_is_refused_naming_it_and_leaves_the_level(options, words):
+    env = ClimbAntEnv(course="grooved-18")
+    env.reset(seed=0, options={"slope_deg": 20.0, "groove_depth": 0.2})
+    before = env.course
+    with pytest.raises(ValueError, match=words):
+        env.reset(options=options)
+    env.reset()
+    assert env.course == before
