@@ -52,6 +52,7 @@ from cluster.build import (
     resolve_device,
 )
 from cluster.errors import LevelRejectedError
+from cluster.perf import rss_bytes
 
 #: ``num_returns`` for :meth:`RolloutWorker.sample` when called through Ray: the batch and the small meta dict
 #: travel as separate objects, so the driver can read the meta without pulling the batch through itself and
@@ -145,7 +146,7 @@ class RolloutWorker:
         """
         if num_steps < 1:
             raise ValueError(f"sample: num_steps must be >= 1, got {num_steps}")
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         first_env = self.worker_index * self.spec.num_envs
         try:
             batch, episodes = self.collector.collect(num_steps)
@@ -163,6 +164,8 @@ class RolloutWorker:
             "episodes": [dict(_plain(e), env_id=first_env + int(e["env_index"])) for e in episodes],
             "unstable_resets": unstable_total - self._reported_unstable,
             "sample_time": time.perf_counter() - t0,
+            "cpu_time": time.process_time() - cpu0,  # the process's CPU (cluster.perf): sampling and Ray
+            "rss": rss_bytes(),
         }
         self._reported_unstable = unstable_total
         return batch, meta
@@ -306,6 +309,7 @@ class Learner:
         ``defer``: leave deferrable work (TRPO's value fit) for :meth:`finish_update`, which the driver
         queues right after fetching the new weights, so that it runs while the workers collect.
         """
+        cpu0 = time.process_time()
         batch = _writable(concat_batches(batches))
         t0 = time.perf_counter()
         metrics = self.algo.update(batch, defer=defer)
@@ -314,17 +318,20 @@ class Learner:
         self.num_updates += 1
         out = _numbers(metrics)
         out[tags.UPDATE_TIME] = elapsed
+        out[tags.UPDATE_CPU] = time.process_time() - cpu0  # the batches' join included
+        out[tags.LEARNER_RSS] = float(rss_bytes())
         return out
 
     def finish_update(self) -> dict[str, float]:
         """Finish the deferred part of the last update; its metrics plus ``tags.UPDATE_TIME`` (``{}`` when
         nothing was pending)."""
         out, self._finished = self._finished, {}
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         metrics = self.algo.finish_update()
         if metrics:
             out.update(_numbers(metrics))
             out[tags.UPDATE_TIME] = out.get(tags.UPDATE_TIME, 0.0) + time.perf_counter() - t0
+            out[tags.UPDATE_CPU] = out.get(tags.UPDATE_CPU, 0.0) + time.process_time() - cpu0
         return out
 
     def get_weights(self) -> tuple[int, dict]:

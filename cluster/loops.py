@@ -81,19 +81,26 @@ class SyncLoop:
         finish_ref = run.learner.finish_update.remote()
         version = run.learner_get(version_ref)
         run.pool.set_weights(weights_ref, version)
+        t_collect = time.perf_counter()
         accepted = self._collect(version)
+        t_update = time.perf_counter()
         # The previous update's deferred work ran during this collection: log it at that update's step.
-        deferred_time = run.log_deferred(finish_ref, self._pending_step)
+        deferred_time, deferred_cpu = run.log_deferred(finish_ref, self._pending_step)
         metrics = run.learner_get(run.learner.update.remote(*[batch for batch, _ in accepted], defer=True))
+        t_done = time.perf_counter()
         # learner time spent in this iteration: this update plus the overlapped deferred work
         update_time = metrics.pop(tags.UPDATE_TIME, float("nan")) + deferred_time
+        learner_cpu = metrics.pop(tags.UPDATE_CPU, float("nan")) + deferred_cpu
         metas = [meta for _, meta in accepted]
         run.counters.iteration += 1
         run.counters.updates += 1
         episodes = run.account(metas)
         run.curriculum_step(episodes)
+        timings = {tags.COLLECT_SEC: t_update - t_collect, tags.LEARNER_STEP_SEC: t_done - t_update,
+                   tags.VALUE_FIT_SEC: deferred_time}
         run.log_iteration(episodes, metrics, update_time, time.perf_counter() - t0,
-                          steps=sum(m["steps"] for m in metas), alive=len(metas))
+                          steps=sum(m["steps"] for m in metas), alive=len(metas), metas=metas,
+                          timings=timings, learner_cpu=learner_cpu)
         self._pending_step = run.counters.total_steps
         run.after_iteration()
 
@@ -206,11 +213,14 @@ class AsyncLoop:
         self._drain(0)
         metrics = mean_metrics(self.it_metrics)
         update_time = float(sum(m.get(tags.UPDATE_TIME, 0.0) for m in self.it_metrics))
+        learner_cpu = float(sum(m.get(tags.UPDATE_CPU, 0.0) for m in self.it_metrics))
         metrics.pop(tags.UPDATE_TIME, None)
+        metrics.pop(tags.UPDATE_CPU, None)
         run.counters.iteration += 1
         run.counters.updates += len(self.it_metrics)
         run.log_iteration(self.it_episodes, metrics, update_time, time.perf_counter() - self.t_iter,
-                          steps=sum(m["steps"] for m in self.it_metas), alive=len(self.it_alive))
+                          steps=sum(m["steps"] for m in self.it_metas), alive=len(self.it_alive),
+                          metas=self.it_metas, learner_cpu=learner_cpu)
         spi = run.cfg.train.steps_per_iteration
         while self.next_boundary <= run.counters.total_steps:
             self.next_boundary += spi

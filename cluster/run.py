@@ -43,6 +43,7 @@ from cluster.checkpoint import save_checkpoint
 from cluster.config import config_to_dict
 from cluster.errors import LearnerDiedError, WorkersLostError
 from cluster.evaluate import eval_scalars, evaluate_levels, record_policy_video
+from cluster.perf import PerfRecorder
 from cluster.pool import WorkerPool
 from cluster.setup import Counters, RunSetup
 from cluster.tb import TBLogger
@@ -56,6 +57,13 @@ log = logging.getLogger(__name__)
 # -- the run -----------------------------------------------------------------------------------------
 
 
+def _timed(fn, *args, **kwargs):
+    """``(fn(...), wall seconds, CPU seconds of this thread)``."""
+    t0, cpu0 = time.perf_counter(), time.thread_time()
+    result = fn(*args, **kwargs)
+    return result, time.perf_counter() - t0, time.thread_time() - cpu0
+
+
 class BackgroundJobs:
     """Evaluations and videos in one background thread of the driver, written in the order started."""
 
@@ -67,22 +75,23 @@ class BackgroundJobs:
     def start(self, kind: str, step: int, fn, *args, **kwargs) -> None:
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="climb-eval")
-        self._jobs.append((kind, step, self._pool.submit(fn, *args, **kwargs)))
+        self._jobs.append((kind, step, self._pool.submit(_timed, fn, *args, **kwargs)))
 
     def finished(self, wait: bool = False):
-        """Yield ``(kind, step, result)`` of the finished jobs, oldest first (``wait``: all of them).
-        A job that raised is logged and skipped: an evaluation or a video must not end the run."""
+        """Yield ``(kind, step, result, wall seconds, CPU seconds)`` of the finished jobs, oldest first
+        (``wait``: all of them). A job that raised is logged and skipped: an evaluation or a video must not
+        end the run."""
         while self._jobs:
             kind, step, future = self._jobs[0]
             if not wait and not future.done():
                 return
             self._jobs.popleft()
             try:
-                result = future.result()
+                result, wall, cpu = future.result()
             except Exception as err:  # noqa: BLE001
                 log.warning("%s at env step %d failed: %s", kind, step, err)
                 continue
-            yield kind, step, result
+            yield kind, step, result, wall, cpu
 
     def close(self) -> None:
         """Drop the jobs that have not started (an interrupted run)."""
@@ -134,6 +143,8 @@ class Run:
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self._t_start = time.perf_counter()
         self._wall0 = self.counters.wall_time
+        self.perf = PerfRecorder()
+        self._logging_sec = 0.0
 
     # -- actors ------------------------------------------------------------------------------------
     def _start_actors(self) -> None:
@@ -272,13 +283,15 @@ class Run:
         return self.learner_get(self.weights()[1])
 
     # -- per-iteration bookkeeping ---------------------------------------------------------------
-    def log_deferred(self, ref, step: int | None) -> float:
-        """Log the metrics of the learner's deferred work (``finish_update``) at ``step``; its seconds."""
+    def log_deferred(self, ref, step: int | None) -> tuple[float, float]:
+        """Log the metrics of the learner's deferred work (``finish_update``) at ``step``; its
+        ``(seconds, CPU seconds)``."""
         finished = self.learner_get(ref)
         seconds = finished.pop(tags.UPDATE_TIME, 0.0)
+        cpu = finished.pop(tags.UPDATE_CPU, 0.0)
         if finished and step is not None:
             self.tb.metrics(finished, step)
-        return seconds
+        return seconds, cpu
 
     def account(self, metas: list[dict]) -> list[dict]:
         """Count the accepted samples' steps, episodes and unstable resets; returns their episodes."""
@@ -306,7 +319,12 @@ class Run:
         return out
 
     def log_iteration(self, episodes: list[dict], metrics: dict[str, float], update_time: float,
-                      iteration_time: float, steps: int, alive: int) -> None:
+                      iteration_time: float, steps: int, alive: int, metas: list[dict] = (),
+                      timings: dict[str, float] | None = None, learner_cpu: float = float("nan")) -> None:
+        """Write the iteration's scalars: episodes, curriculum, speed (``timings``: the loop's split of the
+        iteration, ``perf/`` tags), the learner's ``metrics``; move the progress bar."""
+        t_log = time.perf_counter()
+        learner_rss = metrics.pop(tags.LEARNER_RSS, None)
         c = self.counters
         step = c.total_steps
         means = self.tb.episodes(episodes, step)
@@ -326,6 +344,7 @@ class Run:
             tags.WORKERS_ALIVE: alive,
             tags.WORKERS_RESTARTS: c.worker_restarts,
             tags.ENV_UNSTABLE_RESETS: c.unstable_resets,
+            **self.perf.iteration(list(metas), learner_rss, learner_cpu, timings),
         }, step)
         self.tb.metrics(metrics, step)
         if self.pbar is not None:
@@ -333,6 +352,7 @@ class Run:
             self.pbar.n = min(step, self.pbar.total)
             self.pbar.set_postfix({"steps/s": f"{sps:.0f}", "return": f"{ret:.1f}",
                                    "level": f"{curriculum[tags.CURRICULUM_LEVEL_MEAN]:.3g}"}, refresh=True)
+        self._logging_sec = time.perf_counter() - t_log
 
     def show_progress(self, pending_steps: int) -> None:
         """Move the bar as batches arrive (a TRPO iteration of the default config takes many seconds)."""
@@ -341,10 +361,17 @@ class Run:
             self.pbar.refresh()
 
     def after_iteration(self) -> None:
-        """What every iteration ends with: a video, an evaluation, a checkpoint when they are due."""
+        """What every iteration ends with: a video, an evaluation, a checkpoint when they are due; the
+        driver's seconds in each (and in the iteration's logging) as ``perf/`` scalars."""
+        t0 = time.perf_counter()
         self.maybe_video()
         self.maybe_eval()
-        self.maybe_checkpoint()
+        t1 = time.perf_counter()
+        saved = self.maybe_checkpoint()
+        t2 = time.perf_counter()
+        self.tb.scalars({tags.LOGGING_SEC: self._logging_sec, tags.EVAL_START_SEC: t1 - t0,
+                         tags.CHECKPOINT_SEC: t2 - t1 if saved is not None else 0.0},
+                        self.counters.total_steps)
 
     def _due(self, every: int) -> bool:
         return bool(every) and self.counters.iteration % every == 0
@@ -375,12 +402,15 @@ class Run:
 
     def poll_background(self, wait: bool = False) -> None:
         """Write the finished evaluations and videos, oldest first (``wait``: wait for all of them)."""
-        for kind, step, result in self.background.finished(wait):
+        for kind, step, result, wall, cpu in self.background.finished(wait):
+            share = self.perf.cpu.add_evaluation(cpu)
             if kind == "video":
                 if result is not None:
                     self.tb.video(result, step)
             else:
-                self.tb.scalars(eval_scalars(result, self.cfg.curriculum.value_key), step)
+                self.tb.scalars({**eval_scalars(result, self.cfg.curriculum.value_key),
+                                 tags.EVAL_SEC: wall, tags.EVAL_CPU_SEC: cpu, tags.EVAL_CPU_SHARE: share},
+                                step)
                 self.last_eval = dict(result["mean"], step=step)
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:

@@ -112,3 +112,54 @@ def test_a_resumed_run_continues_the_counters_and_the_learner(tmp_path):
 
 def test_mean_metrics_skips_non_finite_values():
     assert mean_metrics([{"a": 1.0, "b": float("nan")}, {"a": 3.0, "b": 2.0}]) == {"a": 2.0, "b": 2.0}
+
+
+PERF_EVERY_ITERATION = (tags.COLLECT_SEC, tags.SAMPLE_SEC, tags.LEARNER_STEP_SEC, tags.VALUE_FIT_SEC,
+                        tags.LOGGING_SEC, tags.CHECKPOINT_SEC, tags.EVAL_START_SEC, tags.WORKER_CPU_SEC,
+                        tags.LEARNER_CPU_SEC, tags.LEARNER_CPU_SHARE, tags.DRIVER_RSS_MB, tags.WORKER_RSS_MB,
+                        tags.LEARNER_RSS_MB, tags.HOST_LOAD, tags.HOST_BUSY, tags.HOST_STEAL)
+
+
+def test_every_iteration_records_what_explains_its_speed(tmp_path):
+    raw = {**TRPO, "checkpoint": {"every": 2}, "logging": {"eval_every": 1, "eval_episodes": 1}}
+    run = start(raw, tmp_path)
+    try:
+        loop = SyncLoop(run)
+        while not loop.done():
+            loop.step()
+        loop.finish()
+        run.poll_background(wait=True)
+        run.tb.flush()
+        scalars = read_scalars(tmp_path)
+        for tag in PERF_EVERY_ITERATION:
+            assert [s for s, _ in scalars[tag]] == [200, 400], tag
+        last = {tag: scalars[tag][-1][1] for tag in PERF_EVERY_ITERATION}
+        assert 0 < last[tags.LEARNER_CPU_SHARE] < 1 and last[tags.WORKER_CPU_SEC] > 0
+        assert 0 <= last[tags.HOST_STEAL] <= last[tags.HOST_BUSY] <= 1
+        assert last[tags.DRIVER_RSS_MB] > 50 and last[tags.LEARNER_RSS_MB] > 50  # torch is in both
+        assert last[tags.COLLECT_SEC] >= last[tags.SAMPLE_SEC] > 0
+        assert scalars[tags.CHECKPOINT_SEC][-1][1] > 0 == scalars[tags.CHECKPOINT_SEC][0][1]  # due at 2 only
+        # each evaluation job's own seconds, at the step it started; its CPU counted in the run's share
+        assert [s for s, _ in scalars[tags.EVAL_SEC]] == [200, 400]
+        assert all(v > 0 for _, v in scalars[tags.EVAL_CPU_SEC])
+        assert [s for s, _ in scalars[tags.EVAL_CPU_SHARE]] == [200, 400]
+        assert all(0 < v < 1 for _, v in scalars[tags.EVAL_CPU_SHARE])
+    finally:
+        run.close()
+
+
+def test_the_async_loop_records_cpu_memory_and_host(tmp_path):
+    run = start(DDPG, tmp_path)
+    try:
+        loop = AsyncLoop(run)
+        while not loop.done():
+            loop.step()
+        loop.finish()
+        run.tb.flush()
+        scalars = read_scalars(tmp_path)
+        for tag in (tags.WORKER_CPU_SEC, tags.LEARNER_CPU_SEC, tags.LEARNER_CPU_SHARE, tags.WORKER_RSS_MB,
+                    tags.LEARNER_RSS_MB, tags.HOST_BUSY):
+            assert len(scalars[tag]) == 3, tag
+        assert tags.loss_tag("rss") not in scalars and "learner/rss" not in scalars
+    finally:
+        run.close()
