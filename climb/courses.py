@@ -43,8 +43,8 @@ from climb.segments import (
 __all__ = [
     "END_APRON", "GROOVE", "MULTI_SLOPE_ANGLES", "MULTI_SLOPE_LENGTH", "PRESETS", "SEGMENT_TYPES",
     "SLAB_THICKNESS", "SLOPE_LENGTH", "START_APRON", "STEEP_ANGLE", "STEEP_GROOVE", "Box", "Course", "Flat",
-    "GroovedSlope", "HeightProfile", "Potholes", "Segment", "Slope", "Steps", "get_course",
-    "segment_from_dict",
+    "GroovedSlope", "HeightProfile", "Potholes", "Segment", "Slope", "Steps", "VARIANT_RANGES",
+    "course_variant", "get_course", "segment_from_dict",
 ]
 
 @dataclass(frozen=True)
@@ -252,13 +252,76 @@ def _build_presets() -> dict[str, Course]:
 PRESETS: dict[str, Course] = _build_presets()
 
 
+# --------------------------------------------------------------------------------------------
+# The variant family: courses no config trains on, drawn from a seed (the climbing issue's goal 3)
+# --------------------------------------------------------------------------------------------
+
+#: Ranges of the variant family (uniform draws): groove depth, width and spacing (m), terrain friction,
+#: and the slopes' total length along the surface (m), split over one, two or three slopes in a row.
+VARIANT_RANGES: dict[str, tuple[float, float]] = {
+    "groove_depth": (0.1, 0.3), "groove_width": (0.15, 0.3), "groove_spacing": (0.4, 0.7),
+    "friction": (1.0, 1.5), "slope_length": (6.0, 16.0),
+}
+#: The other slopes of a two- or three-slope variant are this many degrees gentler at most (and at least 3).
+VARIANT_ANGLE_SPREAD = 20.0
+VARIANT_PREFIX = "variant-"
+
+
+def course_variant(angle_deg: float, seed: int) -> Course:
+    """The variant of the family at ``angle_deg`` (its steepest slope) drawn from ``seed``: named
+    ``variant-<angle>-<seed>`` (:func:`get_course` takes the name), the same course for the same pair.
+
+    One course: 3 m of flat, then one, two or three grooved slopes (each count equally likely) with
+    ``VARIANT_RANGES``' total length; one of them at ``angle_deg``, the others distinct angles up to
+    ``VARIANT_ANGLE_SPREAD`` degrees gentler, in a random order, joined directly or by a 1-3 m flat
+    landing; then 2 m of flat. Every slope has the same grooves (depth, width, spacing drawn once) and the
+    course one friction. The Ant starts at x = 2 m, 1 m before the first slope, as the headline levels do.
+    """
+    check_range("course_variant.angle_deg", angle_deg, 0.0, 60.0, lo_open=False)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"course_variant.seed: {seed!r} is outside [0, inf) (an integer)")
+    rng = np.random.default_rng([seed, int(round(angle_deg * 1000))])
+    draw = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in VARIANT_RANGES.items()}
+    n = int(rng.integers(1, 4))
+    low = max(0.0, angle_deg - VARIANT_ANGLE_SPREAD)
+    others = rng.uniform(low, max(low, angle_deg - 3.0), size=n - 1) if angle_deg >= 3.0 else np.zeros(n - 1)
+    angles = rng.permutation(np.concatenate([[angle_deg], np.round(others, 1)]))
+    shares = rng.dirichlet(np.full(n, 4.0))  # no slope much shorter than the others
+    grooves = {k: round(draw[k], 3) for k in ("groove_depth", "groove_width", "groove_spacing")}
+    segs: list[Segment] = [Flat(3.0)]
+    for i, (a, share) in enumerate(zip(angles, shares, strict=True)):
+        if i > 0 and rng.random() < 0.5:
+            segs.append(Flat(round(float(rng.uniform(1.0, 3.0)), 2)))
+        length = round(max(1.0, float(share) * draw["slope_length"]), 2)
+        segs.append(GroovedSlope(float(a), length, **grooves))
+    segs.append(Flat(2.0))
+    return Course(tuple(segs), friction=round(draw["friction"], 3), spawn_x=2.0,
+                  name=f"{VARIANT_PREFIX}{angle_deg:g}-{seed}")
+
+
+def _parse_variant(name: str) -> Course | None:
+    """``variant-<angle>-<seed>`` -> its course; None when ``name`` is not of that form."""
+    if not name.startswith(VARIANT_PREFIX):
+        return None
+    angle, sep, seed = name[len(VARIANT_PREFIX):].rpartition("-")
+    try:
+        return course_variant(float(angle), int(seed)) if sep else None
+    except ValueError:
+        return None
+
+
 def get_course(name_or_course: str | Course | dict) -> Course:
-    """Resolve a preset name, a Course, or a dict ``{"segments": [...], **course_fields}``."""
+    """Resolve a preset name, a variant name (``variant-36-1001``: :func:`course_variant`), a Course, or
+    a dict ``{"segments": [...], **course_fields}``."""
     if isinstance(name_or_course, Course):
         return name_or_course
     if isinstance(name_or_course, str):
         if name_or_course not in PRESETS:
-            raise ValueError(f"course={name_or_course!r} is not a preset; allowed: {sorted(PRESETS)}")
+            variant = _parse_variant(name_or_course)
+            if variant is not None:
+                return variant
+            raise ValueError(f"course={name_or_course!r} is not a preset; allowed: {sorted(PRESETS)}, or "
+                             f"{VARIANT_PREFIX}<angle in [0, 60]>-<seed>: a course of the variant family")
         return PRESETS[name_or_course]
     if isinstance(name_or_course, dict):
         d = dict(name_or_course)

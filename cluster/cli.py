@@ -4,8 +4,8 @@ Subcommands::
 
     climb train CONFIG [--set KEY=VALUE ...] [--address ADDR] [--logdir DIR] [--resume RUN [--copy-to DIR]]
                 [--no-progress]
-    climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET] [--level KEY=VALUE ...] [--video out.mp4]
-               [--video-frames N] [--seed S]
+    climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET|variant-ANGLE-SEED] [--level KEY=VALUE ...]
+               [--video out.mp4] [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
     climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
@@ -275,7 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", metavar="RUN_OR_CHECKPOINT",
                    help="run folder (its newest checkpoint) or checkpoint file")
     p.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
-    p.add_argument("--course", default=None, help="course preset to evaluate on (default: the trained env)")
+    p.add_argument("--course", default=None,
+                   help="course preset, or variant-ANGLE-SEED (a course of the variant family: random "
+                        "grooves, friction and length, 1-3 slopes) to evaluate on (default: the trained env)")
     p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
                    help="reset option laid over the run's level (the options all its levels set), "
                         "e.g. --level slope_deg=36 (repeatable)")

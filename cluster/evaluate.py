@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from algos import seeding
-from climb.courses import PRESETS
+from climb.courses import get_course
 from cluster import tags
 from cluster.build import (
     env_spaces,
@@ -170,8 +170,9 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     Args:
         path: checkpoint file (``run/checkpoints/ckpt_000010.pt``) or run folder (newest checkpoint).
         episodes: number of deterministic episodes, >= 1.
-        course: climb course preset (``climb.courses.PRESETS``) to evaluate on instead of the run's
-            own course/level; only for ``climb/...`` envs.
+        course: climb course preset (``climb.courses.PRESETS``) or variant of the family
+            (``variant-<angle>-<seed>``, :func:`climb.courses.course_variant`) to evaluate on instead of the
+            run's own course/level; only for ``climb/...`` envs.
         video: mp4 path; when given, the episodes are rendered into it one after the other, up to
             ``video_frames`` frames (all episodes count for the statistics).
         seed: episode ``e`` is reset with ``seed + e``.
@@ -194,8 +195,10 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
     if course is not None:
         if not cfg.env.id.startswith("climb/"):
             raise ValueError(f"course: {course!r} needs a climb/... env, but the run trained on {cfg.env.id}")
-        if course not in PRESETS:
-            raise ValueError(f"course: {course!r} is not one of {', '.join(sorted(PRESETS))}")
+        try:
+            get_course(course)
+        except ValueError as err:
+            raise ValueError(f"course: {err}") from None
     per_episode, frames = run_episodes(cfg, policy, episodes, seed, options, render=video is not None,
                                        max_frames=video_frames, render_episodes=episodes)
     video_path = None

@@ -9,12 +9,14 @@ import pytest
 from climb.courses import (
     PRESETS,
     SLAB_THICKNESS,
+    VARIANT_RANGES,
     Course,
     Flat,
     GroovedSlope,
     Potholes,
     Slope,
     Steps,
+    course_variant,
     get_course,
     segment_from_dict,
 )
@@ -195,3 +197,40 @@ def test_surface_height_fills_grooves_and_potholes():
     ph = PRESETS["multi-slope-potholes"]
     x_hole = ph.segment_bounds(2)[0] + 3.0  # middle of the first flat's pothole
     assert ph.surface_height(x_hole) == pytest.approx(ph.height(x_hole) + 0.3)
+
+
+# ------------------------------------------------------------------ the variant family
+def test_a_variant_is_the_same_course_for_the_same_angle_and_seed_and_names_itself():
+    a = get_course("variant-30-1001")
+    assert a == course_variant(30.0, 1001) and a.name == "variant-30-1001"
+    assert a != course_variant(30.0, 1002) and a != course_variant(33.0, 1001)
+    slopes = [s for s in a.segments if s.kind == "grooved-slope"]
+    assert max(s.angle_deg for s in slopes) == 30.0 and a.spawn_x == 2.0
+    assert a.segments[0] == Flat(3.0) and a.segments[-1] == Flat(2.0)
+    lo, hi = VARIANT_RANGES["friction"]
+    assert lo <= a.friction <= hi
+
+
+def test_the_variant_family_spans_its_ranges():
+    courses = [course_variant(angle, seed) for angle in (0.0, 20.0, 36.0) for seed in range(40)]
+    counts = set()
+    for c in courses:
+        slopes = [s for s in c.segments if s.kind == "grooved-slope"]
+        counts.add(len(slopes))
+        angle = float(c.name.split("-")[1])
+        assert max(s.angle_deg for s in slopes) == angle
+        assert all(angle - 20.0 - 1e-9 <= s.angle_deg for s in slopes)
+        if len(slopes) > 1 and angle > 0:
+            assert len({s.angle_deg for s in slopes}) == len(slopes)  # slopes of different angles
+        assert 6.0 - 0.1 <= sum(s.length for s in slopes) <= 16.0 + 0.1
+        for key in ("groove_depth", "groove_width", "groove_spacing"):
+            lo, hi = VARIANT_RANGES[key]
+            values = {getattr(s, key) for s in slopes}
+            assert len(values) == 1 and lo <= values.pop() <= hi  # one groove size per course
+    assert counts == {1, 2, 3}
+
+
+@pytest.mark.parametrize("name", ["variant-30", "variant-x-1", "variant-30--1", "variant-70-1"])
+def test_a_bad_variant_name_is_refused_naming_the_form(name):
+    with pytest.raises(ValueError, match="variant-<angle in"):
+        get_course(name)
