@@ -9,7 +9,10 @@ Invalid values raise :class:`ValueError` in ``__post_init__`` through the helper
 :mod:`algos.checks`; the message starts with the field name, ``"max_kl: 0.0 is outside (0, 1]"``,
 and the loader puts the section path in front.
 
-Sections in this file: NetConfig, TRPOConfig, DDPGConfig, and ExplorationConfig with one nested
+Long file: every algorithm's config in one place, each field documented where it is declared (most of the
+lines are those docstrings), so that one file is the reference ``python -m cluster.reference`` renders.
+
+Sections in this file: NetConfig, TRPOConfig, PPOConfig, DDPGConfig, and ExplorationConfig with one nested
 config per exploration kind (GaussianNoiseConfig, OUNoiseConfig, PolyRLConfig).
 """
 
@@ -177,6 +180,136 @@ class TRPOConfig:
         check_range("value_holdout", self.value_holdout, 0.0, 0.5)
         check_range("value_max_grad_norm", self.value_max_grad_norm, 0.0, 1e6)
         for name in ("normalize_advantages", "normalize_observations", "normalize_values"):
+            check_bool(name, getattr(self, name))
+
+
+# --------------------------------------------------------------------------------------------
+# PPO
+# --------------------------------------------------------------------------------------------
+
+#: ``PPOConfig.lr_schedule`` values.
+LR_SCHEDULES = ("constant", "linear", "adaptive")
+#: ``PPOConfig.normalize_advantages`` values.
+ADVANTAGE_NORMS = ("minibatch", "batch", "none")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Proximal Policy Optimization with the clipped surrogate (Schulman et al. 2017, arXiv:1707.06347) and
+    GAE, on the same networks, normalizers and synchronous loop as TRPO.
+
+    Defaults are Stable-Baselines3's PPO (clip 0.2, 10 epochs of 64-sample minibatches, Adam 3e-4 with
+    eps 1e-5, gradient norm 0.5, value coefficient 0.5, advantages standardized per minibatch), with which
+    one update agrees to float rounding (tests/algos/test_ppo_vs_sb3.py); ``lr_schedule: adaptive`` is
+    rsl_rl's (legged_gym's) learning rate from the measured KL. Differences from SB3 by default: observations
+    and returns are standardized here as for TRPO (SB3 leaves that to ``VecNormalize``), and value clipping,
+    when on, takes the larger of the clipped and unclipped losses (baselines, CleanRL, rsl_rl) where SB3
+    takes the clipped one's.
+    """
+
+    policy_net: NetConfig = field(default_factory=NetConfig)
+    """Shape of the Gaussian policy's mean network."""
+
+    value_net: NetConfig = field(default_factory=NetConfig)
+    """Shape of the state-value network V(s)."""
+
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+
+    gae_lambda: float = 0.95
+    """GAE lambda (bias/variance trade-off of the advantage estimate), in [0, 1]."""
+
+    clip_range: float = 0.2
+    """epsilon of the clipped surrogate ``min(r A, clip(r, 1 - eps, 1 + eps) A)``, r = pi / pi_old; (0, 1]."""
+
+    clip_range_vf: float = 0.0
+    """Value clipping: the value loss is the larger of ``(V - R)^2`` and ``(V_old + clip(V - V_old, -c, c) -
+    R)^2`` (in standardized units with ``normalize_values``); 0 disables it. In [0, 1e6]."""
+
+    learning_rate: float = 3e-4
+    """Adam learning rate of the policy and value networks together (the starting one for ``linear`` and
+    ``adaptive``), in (0, 1]."""
+
+    lr_schedule: str = "constant"
+    """"constant"; "linear" (falls linearly from ``learning_rate`` to 0 over ``lr_decay_steps`` env steps,
+    SB3's linear schedule); or "adaptive" (rsl_rl: before each minibatch step the mean KL(pi_old || pi) of
+    the minibatch is measured; above 2 x ``desired_kl`` the rate is divided by 1.5, down to 1e-5, below
+    ``desired_kl`` / 2 multiplied by 1.5, up to 1e-2)."""
+
+    lr_decay_steps: int = 0
+    """Env steps over which the ``linear`` schedule reaches 0 (usually ``train.total_steps``); required (> 0)
+    with ``linear``, unused otherwise. In [0, 1e12]."""
+
+    desired_kl: float = 0.01
+    """Target mean KL of the ``adaptive`` schedule, in (0, 1]."""
+
+    n_epochs: int = 10
+    """Passes over the batch per update, in [1, 1000]."""
+
+    minibatch_size: int = 64
+    """Samples per gradient step (the batch is shuffled every epoch and cut into minibatches of this size;
+    the last one may be smaller), in [1, 1e7]."""
+
+    ent_coef: float = 0.0
+    """Weight of the entropy bonus in the loss (the loss subtracts ``ent_coef`` x the policy's entropy),
+    in [0, 1]."""
+
+    vf_coef: float = 0.5
+    """Weight of the value loss in the loss, in [0, 1000]."""
+
+    max_grad_norm: float = 0.5
+    """Clip the global norm of the gradient of all trainable parameters (policy and value) to this; 0
+    disables it. In [0, 1e6]."""
+
+    target_kl: float = 0.0
+    """Stop the update's epochs at the first minibatch whose approximate KL, ``mean((r - 1) - log r)``,
+    exceeds 1.5 x this, before its step (SB3's rule); 0 disables it. In [0, 1]."""
+
+    adam_eps: float = 1e-5
+    """Adam's epsilon (SB3 and CleanRL: 1e-5; torch's default 1e-8), in (0, 1]."""
+
+    init_log_std: float = 0.0
+    """Initial state-independent log standard deviation of the Gaussian policy, in [-5, 2]."""
+
+    normalize_advantages: str = "minibatch"
+    """Standardize the advantages over each "minibatch" (SB3, CleanRL), over the whole "batch" once (rsl_rl's
+    default) or "none"."""
+
+    normalize_observations: bool = True
+    """Keep a running mean/std of observations and feed the networks standardized observations."""
+
+    obs_clip: float = 10.0
+    """Standardized observations are clipped to [-obs_clip, obs_clip], in (0, 1e6]."""
+
+    normalize_values: bool = True
+    """Fit the value network to standardized returns (running mean/std of the GAE return targets, updated
+    with each batch before its epochs); predictions are de-standardized."""
+
+    def __post_init__(self) -> None:
+        for name in ("policy_net", "value_net"):
+            object.__setattr__(self, name, _nested(name, getattr(self, name), NetConfig))
+        check_range("gamma", self.gamma, 0.0, 1.0)
+        check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
+        check_range("clip_range", self.clip_range, 0.0, 1.0, low_open=True)
+        check_range("clip_range_vf", self.clip_range_vf, 0.0, 1e6)
+        check_range("learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
+        check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        check_int("lr_decay_steps", self.lr_decay_steps, 0, 1_000_000_000_000)
+        if self.lr_schedule == "linear" and self.lr_decay_steps == 0:
+            raise ValueError("lr_decay_steps: 0 is outside [1, 1e12], which lr_schedule 'linear' needs (the "
+                             "env steps over which the rate falls to 0, usually train.total_steps)")
+        check_range("desired_kl", self.desired_kl, 0.0, 1.0, low_open=True)
+        check_int("n_epochs", self.n_epochs, 1, 1000)
+        check_int("minibatch_size", self.minibatch_size, 1, 10_000_000)
+        check_range("ent_coef", self.ent_coef, 0.0, 1.0)
+        check_range("vf_coef", self.vf_coef, 0.0, 1000.0)
+        check_range("max_grad_norm", self.max_grad_norm, 0.0, 1e6)
+        check_range("target_kl", self.target_kl, 0.0, 1.0)
+        check_range("adam_eps", self.adam_eps, 0.0, 1.0, low_open=True)
+        check_range("init_log_std", self.init_log_std, -5.0, 2.0)
+        check_choice("normalize_advantages", self.normalize_advantages, ADVANTAGE_NORMS)
+        check_range("obs_clip", self.obs_clip, 0.0, 1e6, low_open=True)
+        for name in ("normalize_observations", "normalize_values"):
             check_bool(name, getattr(self, name))
 
 

@@ -29,9 +29,10 @@ def fused_ok(params: list[torch.Tensor]) -> bool:
     )
 
 
-def make_adam(params: Iterable[torch.nn.Parameter], lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
-    """``torch.optim.Adam(params, lr, weight_decay=...)``, fused when :func:`fused_ok`."""
+def make_adam(params: Iterable[torch.nn.Parameter], lr: float, weight_decay: float = 0.0,
+              eps: float = 1e-8) -> torch.optim.Adam:
+    """``torch.optim.Adam(params, lr, weight_decay=..., eps=...)``, fused when :func:`fused_ok`."""
     params = list(params)
     if fused_ok(params):
-        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
-    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
+        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, eps=eps, fused=True)
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, eps=eps)

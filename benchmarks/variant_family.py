@@ -90,16 +90,17 @@ def report(checkpoint: str, results: dict[float, dict[int, list[dict]]], seeds: 
         f"Checkpoint: `{checkpoint}`; variant seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}), {episodes} "
         f"deterministic episodes each (reset seeds {episode_seed}..{episode_seed + episodes - 1}).",
         "",
-        "Success: the mean over variants of their share of episodes at the top, with a 95% two-level bootstrap "
-        f"interval (variants, then episodes within them; {REPS} draws). Max distance: along x from x = 0 (m).",
+        "Success: the mean over variants of their share of episodes at the top, with a 95% two-level "
+        f"bootstrap interval (variants, then episodes within them; {REPS} draws). Max distance: along x from "
+        "x = 0 (m).",
         "",
         "| steepest slope (deg) | variants x episodes | success [95% CI] | episodes at the top | variants "
         "topped in every episode | max distance m [95% CI] |",
         "|---|---|---|---|---|---|",
     ]
     lines += [angle_row(a, by_seed)[0] for a, by_seed in results.items()]
-    lines += ["", "Per variant (`climb eval CHECKPOINT --course variant-<angle>-<seed>`): episodes at the top "
-              "/ episodes, mean max distance (m).", "",
+    lines += ["", "Per variant (`climb eval CHECKPOINT --course variant-<angle>-<seed>`): episodes at the "
+              "top / episodes, mean max distance (m).", "",
               "| steepest slope (deg) | " + " | ".join(str(s) for s in seeds) + " |",
               "|---|" + "---|" * len(seeds)]
     for a, by_seed in results.items():

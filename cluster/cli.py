@@ -248,6 +248,25 @@ def _cmd_configs(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------
 
 
+def _add_eval_parser(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate a trained policy, optionally writing a video")
+    p.add_argument("path", metavar="RUN_OR_CHECKPOINT",
+                   help="run folder (its newest checkpoint) or checkpoint file")
+    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
+    p.add_argument("--course", default=None,
+                   help="course preset, or variant-ANGLE-SEED (a course of the variant family: random "
+                        "grooves, friction and length, 1-3 slopes) to evaluate on (default: the trained env)")
+    p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
+                   help="reset option laid over the run's level (the options all its levels set), "
+                        "e.g. --level slope_deg=36 (repeatable)")
+    p.add_argument("--video", default=None, metavar="OUT.mp4",
+                   help="write an mp4 of the episodes, one after the other, up to --video-frames frames")
+    p.add_argument("--video-frames", type=int, default=600,
+                   help="video length in frames (default 600: 30 s of simulated time for the Ant)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.set_defaults(func=_cmd_eval)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="climb",
@@ -271,22 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("eval", help="evaluate a trained policy, optionally writing a video")
-    p.add_argument("path", metavar="RUN_OR_CHECKPOINT",
-                   help="run folder (its newest checkpoint) or checkpoint file")
-    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
-    p.add_argument("--course", default=None,
-                   help="course preset, or variant-ANGLE-SEED (a course of the variant family: random "
-                        "grooves, friction and length, 1-3 slopes) to evaluate on (default: the trained env)")
-    p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
-                   help="reset option laid over the run's level (the options all its levels set), "
-                        "e.g. --level slope_deg=36 (repeatable)")
-    p.add_argument("--video", default=None, metavar="OUT.mp4",
-                   help="write an mp4 of the episodes, one after the other, up to --video-frames frames")
-    p.add_argument("--video-frames", type=int, default=600,
-                   help="video length in frames (default 600: 30 s of simulated time for the Ant)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
-    p.set_defaults(func=_cmd_eval)
+    _add_eval_parser(sub)
 
     p = sub.add_parser("submit", help="submit `climb train CONFIG` as a Ray job to a running cluster")
     p.add_argument("config", help="experiment YAML inside the uploaded working dir, or a shipped name")

@@ -14,8 +14,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from algos.config import DDPGConfig, TRPOConfig
+from algos.config import DDPGConfig, PPOConfig, TRPOConfig
 from algos.ddpg import DDPG
+from algos.ppo import PPO
 from algos.trpo import TRPO
 from cluster.loops import AsyncLoop, SyncLoop
 
@@ -51,6 +52,7 @@ class AlgorithmEntry:
 ALGORITHMS: dict[str, AlgorithmEntry] = {
     "trpo": AlgorithmEntry(TRPOConfig, TRPO, SyncLoop),
     "ddpg": AlgorithmEntry(DDPGConfig, DDPG, AsyncLoop),
+    "ppo": AlgorithmEntry(PPOConfig, PPO, SyncLoop),
 }
 """Algorithm name (``algo.name`` in a config) -> its entry."""
 

@@ -67,15 +67,16 @@ class AlgoSection:
     """The learning algorithm: its name plus the algorithm's own config dataclass.
 
     In YAML the section is flat: ``algo: {name: trpo, max_kl: 0.01, ...}``; every key other than
-    ``name`` is a field of ``algos.config.TRPOConfig`` (``name: trpo``) or ``algos.config.DDPGConfig``
-    (``name: ddpg``). ``config`` holds that built dataclass.
+    ``name`` is a field of ``algos.config.TRPOConfig`` (``name: trpo``), ``algos.config.PPOConfig``
+    (``name: ppo``) or ``algos.config.DDPGConfig`` (``name: ddpg``). ``config`` holds that built dataclass.
     """
 
     name: str = registry.DEFAULT
-    """Algorithm: ``trpo`` (on-policy, synchronous driver) or ``ddpg`` (off-policy, asynchronous driver)."""
+    """Algorithm: ``trpo`` or ``ppo`` (on-policy, synchronous driver) or ``ddpg`` (off-policy, asynchronous
+    driver)."""
     config: Any = None
-    """The built ``TRPOConfig`` or ``DDPGConfig`` (see algos/config.py for its documented fields);
-    ``None`` means that class's defaults."""
+    """The built ``TRPOConfig``, ``PPOConfig`` or ``DDPGConfig`` (see algos/config.py for its documented
+    fields); ``None`` means that class's defaults."""
 
     def __post_init__(self) -> None:
         check_choice("name", self.name, registry.ALGORITHMS)
@@ -328,7 +329,7 @@ class ExperimentConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     """Environment section."""
     algo: AlgoSection = field(default_factory=AlgoSection)
-    """Algorithm section (``name`` plus TRPOConfig/DDPGConfig fields)."""
+    """Algorithm section (``name`` plus TRPOConfig/PPOConfig/DDPGConfig fields)."""
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     """``algos.config.ExplorationConfig``: ``kind`` (``none``, ``gaussian``, ``ou`` or ``polyrl``) and one
     sub-section of parameters per kind."""

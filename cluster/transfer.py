@@ -62,6 +62,17 @@ class TransferSource:
     residual: bool
 
 
+def _same_networks(source: str | None, target: str) -> bool:
+    """Whether a ``source`` run's networks can start a ``target`` run: the same algorithm, or two whose
+    networks are the same modules (TRPO's and PPO's Gaussian policy and value function)."""
+    if source == target:
+        return True
+    if source not in registry.ALGORITHMS:
+        return False
+    a, b = registry.entry(source), registry.entry(target)
+    return a.roots == b.roots and a.algorithm_class.net_fields == b.algorithm_class.net_fields
+
+
 def _env_text(env_id: Any, kwargs: Any) -> str:
     """``"climb/AntSlope-v0 {'slope_deg': 9.0}"``: which env a size belongs to, for error messages."""
     return f"{env_id} {dict(kwargs)}" if isinstance(kwargs, dict) and kwargs else str(env_id)
@@ -154,10 +165,11 @@ def prepare_transfer(cfg: ExperimentConfig, spaces: tuple[int, int, np.ndarray, 
         raise ConfigError(f"transfer.checkpoint: {path} is not a training checkpoint (no learner/algo state)")
     algo_state = {k: v for k, v in learner["algo"].items() if k not in _REPLAY_KEYS}
     src_algo = _source_algo_name(state, algo_state)
-    if src_algo != cfg.algo.name:
+    if not _same_networks(src_algo, cfg.algo.name):
         raise ConfigError(
             f"transfer.checkpoint: {path} is a {src_algo or 'unknown'} run but algo.name is "
-            f"{cfg.algo.name!r}; transfer needs the same algorithm"
+            f"{cfg.algo.name!r}; transfer needs the same algorithm, or one with the same networks (trpo and "
+            "ppo share theirs)"
         )
     config = state.get("config") if isinstance(state.get("config"), dict) else {}
     source_env = _env_text((config.get("env") or {}).get("id", "?"), (config.get("env") or {}).get("kwargs"))

@@ -36,8 +36,8 @@ from torch import nn
 
 from algos.config import NetConfig, TRPOConfig
 from algos.networks import gaussian_kl
-from algos.storage import TransitionBatch
 from algos.trpo import TRPO
+from tests.algos.sb3_lockstep import copy_weights, fill_buffer, linear_pairs, our_batch, rollout
 
 torch.set_num_threads(1)
 
@@ -75,24 +75,8 @@ def _make(env_id: str, target_kl: float, backtrack: float = 0.8):
     )
     low, high = env.action_space.low, env.action_space.high
     ours = TRPO(env.observation_space.shape[0], act_dim, low, high, cfg, seed=0)
-    pol = sb3.policy
-    with torch.no_grad():
-        pol.log_std.copy_(torch.linspace(-0.3, 0.2, act_dim))  # not SB3's all-zero init: exercise log_std
-        for a, b in _linear_pairs(ours, sb3):
-            a.weight.copy_(b.weight)
-            a.bias.copy_(b.bias)
-        ours.pi.log_std.copy_(pol.log_std)
+    copy_weights(ours, sb3)
     return env, sb3, ours
-
-
-def _linear_pairs(ours: TRPO, sb3) -> list[tuple[nn.Linear, nn.Linear]]:
-    """(our layer, SB3's layer): policy trunk + mean head, then value trunk + head."""
-    pol = sb3.policy
-    pi, vf = pol.mlp_extractor.policy_net, pol.mlp_extractor.value_net
-    return [
-        (ours.pi.net.trunk[0], pi[0]), (ours.pi.net.trunk[2], pi[2]), (ours.pi.net.out, pol.action_net),
-        (ours.vf.net.trunk[0], vf[0]), (ours.vf.net.trunk[2], vf[2]), (ours.vf.net.out, pol.value_net),
-    ]
 
 
 def _policy_vector(ours: TRPO) -> torch.Tensor:
@@ -109,68 +93,24 @@ def _sb3_policy_vector(sb3) -> torch.Tensor:
     return torch.cat(parts)
 
 
-def _rollout(env: gym.Env, ours: TRPO, seed: int = 0) -> dict[str, np.ndarray]:
-    """T steps of the shared Gaussian policy: unclipped samples, clipped executed actions, reset at ends."""
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    keys = ("obs", "raw", "actions", "rewards", "next_obs", "terminated", "truncated")
-    out: dict[str, list] = {k: [] for k in keys}
-    o, _ = env.reset(seed=seed)
-    for _ in range(T):
-        with torch.no_grad():
-            mean, log_std = ours.pi(torch.as_tensor(o, dtype=torch.float32)[None])
-        raw = (mean[0].numpy() + np.exp(log_std[0].detach().numpy()) * rng.standard_normal(mean.shape[1]))
-        raw = raw.astype(np.float32)
-        act = np.clip(raw, low, high)
-        o2, r, term, trunc, _ = env.step(act)
-        for k, v in zip(keys, (o, raw, act, r, o2, term, trunc), strict=True):
-            out[k].append(v)
-        o = o2
-        if term or trunc:
-            o, _ = env.reset()
-    data = {k: np.asarray(v) for k, v in out.items()}
-    assert not data["truncated"].any() and data["terminated"].any()  # real ends only, at least one
-    return data
-
-
 def _train_sb3(sb3, data: dict[str, np.ndarray], monkeypatch, zero_cg_start: bool = True) -> None:
     """Fill SB3's rollout buffer with ``data`` (values/log-probs from its current policy) and run train()."""
-    pol, buf = sb3.policy, sb3.rollout_buffer
-    obs = torch.as_tensor(data["obs"], dtype=torch.float32)
-    starts = np.concatenate([[True], data["terminated"][:-1]]).astype(np.float32)
-    with torch.no_grad():
-        values, log_probs, _ = pol.evaluate_actions(obs, torch.as_tensor(data["raw"]))
-        last_value = pol.predict_values(torch.as_tensor(data["next_obs"][-1:], dtype=torch.float32))
-    buf.reset()
-    for t in range(T):
-        buf.add(data["obs"][t][None], data["raw"][t][None], np.float32(data["rewards"][t])[None],
-                starts[t][None], values[t : t + 1], log_probs[t : t + 1])
-    buf.compute_returns_and_advantage(last_values=last_value, dones=data["terminated"][-1:])
-    np.random.seed(0)  # SB3's minibatch permutation (a single full-batch minibatch here)
+    fill_buffer(sb3, data)  # then SB3's minibatch permutation (a single full-batch minibatch here)
     with monkeypatch.context() as mp:
         if zero_cg_start:  # sb3_contrib.common.utils.conjugate_gradient_solver starts at 1e-4 * randn_like(b)
             mp.setattr(torch, "randn_like", torch.zeros_like)
         sb3.train()
 
 
-def _our_batch(data: dict[str, np.ndarray]) -> TransitionBatch:
-    return TransitionBatch(
-        obs=data["obs"][:, None], actions=data["actions"][:, None], rewards=data["rewards"][:, None],
-        next_obs=data["next_obs"][:, None], terminated=data["terminated"][:, None],
-        truncated=data["truncated"][:, None], exploratory=np.zeros((T, 1), bool),
-        raw_actions=data["raw"][:, None],
-    )
-
-
 @pytest.mark.parametrize("env_id,target_kl", [("Hopper-v5", 0.01), ("InvertedPendulum-v5", 0.02)])
 def test_update_matches_sb3_contrib_train(env_id, target_kl, monkeypatch):
     """Policy (incl. log_std) and value net after one update equal SB3's to float32 rounding."""
     env, sb3, ours = _make(env_id, target_kl)
-    data = _rollout(env, ours)
+    data = rollout(env, ours, T)
     theta0 = _policy_vector(ours)
     vf0 = [p.detach().clone() for p in ours.vf.parameters()]
     _train_sb3(sb3, data, monkeypatch)
-    m = ours.update(_our_batch(data))
+    m = ours.update(our_batch(data))
 
     assert sb3.logger.name_to_value["train/is_line_search_success"] == 1.0
     assert m["step_accepted"] == 1.0 and m["linesearch_steps"] == 1.0  # both take the full step
@@ -178,7 +118,7 @@ def test_update_matches_sb3_contrib_train(env_id, target_kl, monkeypatch):
     assert float(step.abs().max()) > 1e-2  # a real step, far above the tolerance
     torch.testing.assert_close(_policy_vector(ours), _sb3_policy_vector(sb3), rtol=0, atol=1e-5)
     torch.testing.assert_close(ours.pi.log_std.detach(), sb3.policy.log_std.detach(), rtol=0, atol=1e-6)
-    for mine, theirs in _linear_pairs(ours, sb3):
+    for mine, theirs in linear_pairs(ours, sb3):
         torch.testing.assert_close(mine.weight, theirs.weight, rtol=0, atol=1e-5)
         torch.testing.assert_close(mine.bias, theirs.bias, rtol=0, atol=1e-5)
     vf_moved = [float((p.detach() - q).abs().max()) for p, q in zip(ours.vf.parameters(), vf0, strict=True)]
@@ -211,7 +151,7 @@ def test_kl_direction_makes_our_line_search_back_off_where_sb3_accepts(monkeypat
     exactly half of SB3's step."""
     target_kl = 0.05
     env, sb3, ours = _make("InvertedPendulum-v5", target_kl, backtrack=0.5)
-    data = _rollout(env, ours)
+    data = rollout(env, ours, T)
     theta0 = _policy_vector(ours)
     obs = torch.as_tensor(data["obs"], dtype=torch.float32)
     with torch.no_grad():
@@ -226,7 +166,7 @@ def test_kl_direction_makes_our_line_search_back_off_where_sb3_accepts(monkeypat
     assert kl_new_old < target_kl < kl_old_new
     assert float(sb3.policy.log_std.detach()[0]) < float(theta0[0])  # std shrank
 
-    m = ours.update(_our_batch(data))
+    m = ours.update(our_batch(data))
     assert m["step_accepted"] == 1.0 and m["linesearch_steps"] == 2.0 and m["kl"] <= target_kl
     sb3_step = _sb3_policy_vector(sb3) - theta0
     torch.testing.assert_close(_policy_vector(ours) - theta0, 0.5 * sb3_step, rtol=0, atol=1e-5)

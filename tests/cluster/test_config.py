@@ -276,7 +276,7 @@ def test_parse_override_keeps_strings_and_numbers_apart():
         ({"env": {"id": ""}}, "env.id: '' is empty"),
         ({"env": {"kwargs": [1]}}, "env.kwargs: [1] is not a mapping"),
         ({"env": {"max_episode_steps": 0}}, "env.max_episode_steps: 0 is outside [1, inf)"),
-        ({"algo": {"name": "ppo"}}, "algo.name: 'ppo' is not one of 'trpo', 'ddpg'"),
+        ({"algo": {"name": "sac"}}, "algo.name: 'sac' is not one of 'trpo', 'ddpg', 'ppo'"),
         ({"algo": {"name": 3}}, "algo.name: 3 is not a string"),
         ({"algo": "trpo"}, "algo: expected a mapping of fields"),
         ({"algo": {"gamma": 1.5}}, "algo.gamma: 1.5 is outside [0, 1]"),

@@ -46,8 +46,9 @@ def start(raw: dict, run_dir, resume=None) -> Run:
 
 def test_the_registry_names_the_loop_of_each_algorithm():
     assert registry.entry("trpo").loop_class is SyncLoop and registry.entry("ddpg").loop_class is AsyncLoop
-    with pytest.raises(ValueError, match="algo.name: 'ppo' is not one of 'trpo', 'ddpg'"):
-        registry.entry("ppo")
+    assert registry.entry("ppo").loop_class is SyncLoop
+    with pytest.raises(ValueError, match="algo.name: 'sac' is not one of 'trpo', 'ddpg', 'ppo'"):
+        registry.entry("sac")
 
 
 def test_sync_loop_step_is_one_iteration_of_one_batch_per_worker(tmp_path):
@@ -161,5 +162,33 @@ def test_the_async_loop_records_cpu_memory_and_host(tmp_path):
                     tags.LEARNER_RSS_MB, tags.HOST_BUSY):
             assert len(scalars[tag]) == 3, tag
         assert tags.loss_tag("rss") not in scalars and "learner/rss" not in scalars
+    finally:
+        run.close()
+
+
+def test_ppo_runs_the_sync_loop_and_starts_from_a_trpo_run(tmp_path):
+    for name in ("trpo", "ppo"):
+        (tmp_path / name).mkdir()
+    source = start(TRPO, tmp_path / "trpo")
+    try:
+        SyncLoop(source).step()
+        ckpt = source.checkpoint()
+    finally:
+        source.close()
+    raw = {**TRPO, "algo": {"name": "ppo", "policy_net": SMALL, "value_net": SMALL, "n_epochs": 2,
+                            "minibatch_size": 50},
+           "transfer": {"checkpoint": str(ckpt), "freeze": ["pi.net.trunk"]}}
+    run = start(raw, tmp_path / "ppo")
+    try:
+        assert run.frozen and all(name.startswith("pi.net.trunk") for name in run.frozen)
+        loop = SyncLoop(run)
+        while not loop.done():
+            loop.step()
+        loop.finish()
+        run.tb.flush()
+        scalars = read_scalars(tmp_path / "ppo")
+        assert [s for s, _ in scalars[tags.loss_tag("clip_fraction")]] == [200, 400]
+        assert [v for _, v in scalars[tags.loss_tag("gradient_steps")]] == [8.0, 8.0]  # 2 epochs x 4 x 50
+        assert 0 < scalars[tags.LEARNER_CPU_SHARE][-1][1] < 1
     finally:
         run.close()
