@@ -313,3 +313,29 @@ def test_value_fit_without_holdout_runs_every_epoch_on_the_whole_batch():
     assert int(next(iter(algo.vf_opt.state.values()))["step"]) == 3 * math.ceil(400 / 32)
     with pytest.raises(ValueError, match="value_holdout"):
         TRPOConfig(value_holdout=0.6)
+
+
+def test_one_value_fit_epoch_sees_every_sample_exactly_once():
+    """50 samples in minibatches of 7 (the last one short): each sample is in exactly one minibatch."""
+    cfg = dataclasses.replace(SMALL, value_epochs=1, value_minibatch_size=7, value_holdout=0.0)
+    algo = TRPO(3, 1, np.array([-2.0]), np.array([2.0]), cfg, seed=0)
+    obs = torch.zeros(50, 3)
+    obs[:, 0] = torch.arange(50, dtype=torch.float32)  # each row names its sample
+    seen: list[float] = []
+    forward = algo.vf.forward
+
+    def recording(x):
+        seen.extend(x[:, 0].tolist())
+        return forward(x)
+
+    algo.vf.forward = recording
+    algo._fit_value(obs, torch.randn(50))
+    assert sorted(seen) == list(range(50))
+
+
+@pytest.mark.parametrize("field, value", [("damping", -0.1), ("damping", 10.5), ("max_kl", 1.5),
+                                          ("max_kl", 0.0)])
+def test_trust_region_settings_outside_their_ranges_are_refused_by_name(field, value):
+    with pytest.raises(ValueError, match=rf"^{field}: "):
+        TRPOConfig(**{field: value})
+    assert TRPOConfig(damping=10.0, max_kl=1.0)  # the ends themselves are allowed

@@ -240,3 +240,15 @@ def test_no_replay_by_default_and_a_state_from_before_replays_loads():
     other = make(initial_levels=4, replay_fraction=0.2)
     other.load_state_dict(state)
     assert other.indices == cur.indices and other.replay == [None] * 4
+
+
+def test_a_replay_hands_an_env_only_levels_strictly_below_its_own():
+    cur = make(num_envs=4, replay_fraction=0.9, promote_progress=0.8, demote_progress=0.1, seed=11,
+               initial_levels=len(LEVELS))
+    for step in range(1, 300):
+        cur.update([episode(e, cur.level_for(e), progress=[0.9, 0.5, 0.05][(step + e) % 3])
+                    for e in range(4)], 1000 * step)
+        for e in range(4):
+            if cur.replay[e] is not None:
+                assert LEVELS.index(cur.level_for(e)) < cur.indices[e]
+    assert cur.replays > 50
