@@ -41,6 +41,19 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_output_file(flag: str, path: str | os.PathLike) -> None:
+    """Raise ``ValueError("--out x/y.png: ...")`` unless ``path`` can be written: its folder exists and is
+    writable, and it is not a folder itself. Checked before the work that produces it (rendering)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise ValueError(f"{flag} {path}: is a folder; name a file")
+    if not os.path.isdir(folder):
+        raise ValueError(f"{flag} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise ValueError(f"{flag} {path}: not writable here (permission denied or a read-only file system)")
+
+
 def _cmd_preview(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -50,6 +63,7 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     ext = os.path.splitext(out)[1].lower()
     if ext not in (".png", ".mp4"):
         raise ValueError(f"--out={out!r} must end in .png or .mp4")
+    check_output_file("--out", out)
     course = get_course(args.course)
     env = ClimbAntEnv(course=course, slope_deg=args.slope_deg, render_mode="rgb_array", width=args.width,
                       height=args.height, camera_distance=args.distance, start_x=args.start_x)

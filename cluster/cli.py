@@ -39,6 +39,7 @@ from typing import Any
 
 import yaml
 
+from climb.cli import check_output_file
 from climb.cli import register as register_env_commands
 from cluster import __version__, shipped
 from cluster.errors import CheckpointError, ConfigError, LearnerDiedError, WorkersLostError
@@ -110,13 +111,14 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from cluster.config import config_to_dict, load_config
+
+    cfg = load_config(args.config, args.set)  # before torch, MuJoCo and Ray load: a typo costs no seconds
     from cluster.build import check_env
     from cluster.checkpoint import checkpoint_info
-    from cluster.config import config_to_dict, load_config
     from cluster.driver import train
     from cluster.transfer import prepare_transfer
 
-    cfg = load_config(args.config, args.set)
     check_env(cfg)  # env kwargs, the curriculum's level, the action space: here rather than inside an actor
     if args.logdir is not None:
         cfg = dataclasses.replace(cfg, logging=dataclasses.replace(cfg.logging, logdir=str(args.logdir)))
@@ -135,7 +137,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if args.copy_to is not None:
         run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        where = "--copy-to" if args.copy_to else "--resume" if resume else "--logdir / logging.logdir"
+        raise _UsageError(f"{where}: cannot write the run folder {run_dir}: {err.strerror or err}") from None
     config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
     if config_file.is_file() and config_file.read_text() != text:
         # a resume with other settings: keep the config the earlier part of the run used
@@ -169,6 +178,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.video_frames < 1:
         raise _UsageError(f"--video-frames: {args.video_frames} is outside [1, inf)")
     try:
+        if args.video is not None:
+            check_output_file("--video", args.video)
         level = dict(_parse_level(item) for item in args.level)
         result = ev.evaluate(args.path, episodes=args.episodes, course=args.course, video=args.video,
                              level=level, video_frames=args.video_frames,

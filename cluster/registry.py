@@ -10,38 +10,57 @@ asynchronous for off-policy ones).
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from algos.config import DDPGConfig, PPOConfig, TRPOConfig
-from algos.ddpg import DDPG
-from algos.ppo import PPO
-from algos.trpo import TRPO
-from cluster.loops import AsyncLoop, SyncLoop
 
 __all__ = ["ALGORITHMS", "DEFAULT", "AlgorithmEntry", "entry", "name_of_state"]
+
+
+def _load(path: str) -> type:
+    """``"algos.trpo:TRPO"`` -> the class (its module imported now)."""
+    module, _, name = path.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 @dataclass(frozen=True)
 class AlgorithmEntry:
     """One algorithm as the cluster side sees it.
 
+    The algorithm and its loop are named by ``"module:Class"`` and imported when first asked for, so that
+    reading and checking a config (which needs only the config class) loads neither torch nor Ray: a typo in
+    a key is reported in a fraction of a second.
+
     Attributes:
         config_class: its config dataclass (the ``algo`` section's fields besides ``name``).
-        algorithm_class: the learner-side class (``algos.base.Algorithm``); its class attributes name the
-            transfer roots and its class methods build the worker policy.
-        loop_class: the driver loop that runs it (``cluster.loops``).
+        algorithm: ``"module:Class"`` of the learner-side class (``algos.base.Algorithm``).
+        loop: ``"module:Class"`` of the driver loop that runs it (``cluster.loops``).
     """
 
     config_class: type
-    algorithm_class: type
-    loop_class: type
+    algorithm: str
+    loop: str
 
-    def __post_init__(self) -> None:
-        if self.algorithm_class.on_policy != self.loop_class.on_policy:
-            raise TypeError(f"{self.loop_class.__name__} does not suit {self.algorithm_class.__name__} "
-                            f"(on_policy {self.loop_class.on_policy} vs {self.algorithm_class.on_policy})")
+    @property
+    def algorithm_class(self) -> type:
+        """The learner-side class; its class attributes name the transfer roots and its class methods build
+        the worker policy."""
+        return _load(self.algorithm)
+
+    @property
+    def loop_class(self) -> type:
+        """The driver loop class."""
+        return _load(self.loop)
+
+    def check(self) -> None:
+        """Raise ``TypeError`` when the loop does not suit the algorithm (on-policy or not)."""
+        algo, loop = self.algorithm_class, self.loop_class
+        if algo.on_policy != loop.on_policy:
+            raise TypeError(f"{loop.__name__} does not suit {algo.__name__} "
+                            f"(on_policy {loop.on_policy} vs {algo.on_policy})")
 
     @property
     def roots(self) -> tuple[str, str]:
@@ -50,9 +69,9 @@ class AlgorithmEntry:
 
 
 ALGORITHMS: dict[str, AlgorithmEntry] = {
-    "trpo": AlgorithmEntry(TRPOConfig, TRPO, SyncLoop),
-    "ddpg": AlgorithmEntry(DDPGConfig, DDPG, AsyncLoop),
-    "ppo": AlgorithmEntry(PPOConfig, PPO, SyncLoop),
+    "trpo": AlgorithmEntry(TRPOConfig, "algos.trpo:TRPO", "cluster.loops:SyncLoop"),
+    "ddpg": AlgorithmEntry(DDPGConfig, "algos.ddpg:DDPG", "cluster.loops:AsyncLoop"),
+    "ppo": AlgorithmEntry(PPOConfig, "algos.ppo:PPO", "cluster.loops:SyncLoop"),
 }
 """Algorithm name (``algo.name`` in a config) -> its entry."""
 

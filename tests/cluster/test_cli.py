@@ -143,6 +143,18 @@ def test_train_with_a_bad_config_prints_one_line(capsys, tmp_path, content, over
     assert not (tmp_path / "runs").exists()  # nothing created for an invalid config
 
 
+def test_a_config_error_is_reported_before_torch_mujoco_or_ray_load(tmp_path):
+    """The check that finds a misspelt key comes first: the process that reports it never imported the
+    heavy libraries (seconds of imports), so the error comes at once."""
+    script = ("import sys; from cluster import cli; code = cli.main(['train', 'default', '--set', "
+              "'algo.max_kll=0.1']); heavy = sorted(m for m in ('torch', 'ray', 'mujoco') "
+              "if m in sys.modules); print(code, heavy)")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.stdout.split("\n")[-2] == "2 []", proc.stdout + proc.stderr
+    assert "algo.max_kll: unknown key (did you mean 'max_kl'?)" in proc.stderr
+
+
 def test_train_resume_from_a_corrupted_checkpoint_fails_before_ray(capsys, tmp_path, no_training):
     run = tmp_path / "runs" / "r1"
     path = save_checkpoint(run, 3, {"counters": {"total_steps": 10}})
@@ -186,6 +198,21 @@ def test_eval_errors_are_one_line(capsys, tmp_path):
     _assert_one_line_error(code, err, "--episodes: 0 is outside")
     code, _, err = _run(["eval", str(foreign), "--level", "slope_deg"], capsys)
     _assert_one_line_error(code, err, "--level 'slope_deg': expected KEY=VALUE")
+
+
+def test_bad_output_paths_are_one_line_errors_before_any_work(capsys, tmp_path, no_training):
+    """A run folder, a video or a preview that cannot be written is refused at once (exit 2, one line),
+    not after the rendering or the training; a file where a folder should be is one such path."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    code, _, err = _run(["train", str(TINY), "--logdir", str(blocker / "runs")], capsys)
+    _assert_one_line_error(code, err, "--logdir / logging.logdir: cannot write the run folder")
+    code, _, err = _run(["preview", "grooved-18", "--out", str(tmp_path / "no" / "dir" / "x.png")], capsys)
+    _assert_one_line_error(code, err, "the folder")
+    code, _, err = _run(["preview", "grooved-18", "--out", str(tmp_path)], capsys)
+    _assert_one_line_error(code, err, "must end in .png or .mp4")
+    code, _, err = _run(["eval", str(tmp_path / "nothing.pt"), "--video", str(blocker / "v.mp4")], capsys)
+    _assert_one_line_error(code, err, "--video")
 
 
 def _free_port() -> int:

@@ -47,6 +47,8 @@ def start(raw: dict, run_dir, resume=None) -> Run:
 def test_the_registry_names_the_loop_of_each_algorithm():
     assert registry.entry("trpo").loop_class is SyncLoop and registry.entry("ddpg").loop_class is AsyncLoop
     assert registry.entry("ppo").loop_class is SyncLoop
+    for e in registry.ALGORITHMS.values():
+        e.check()  # each loop suits its algorithm (on-policy or not)
     with pytest.raises(ValueError, match="algo.name: 'sac' is not one of 'trpo', 'ddpg', 'ppo'"):
         registry.entry("sac")
 
