@@ -42,9 +42,15 @@ import yaml
 from climb.cli import check_output_file
 from climb.cli import register as register_env_commands
 from cluster import __version__, shipped
-from cluster.errors import CheckpointError, ConfigError, LearnerDiedError, WorkersLostError
+from cluster.errors import (
+    CheckpointError,
+    ConfigError,
+    LearnerDiedError,
+    LevelRejectedError,
+    WorkersLostError,
+)
 
-__all__ = ["build_parser", "main", "resolve_run_dir"]
+__all__ = ["build_parser", "continue_line", "main", "resolve_run_dir"]
 
 EXIT_USAGE = 2
 
@@ -158,12 +164,40 @@ def _cmd_train(args: argparse.Namespace) -> int:
     print(f"climb: run folder {run_dir}" + (f" (resuming {resume})" if resume else ""), flush=True)
     try:
         result = train(cfg, run_dir, resume=resume, address=address, progress=not args.no_progress)
-    except (LearnerDiedError, WorkersLostError) as err:  # their messages say how to resume
+    except (LearnerDiedError, WorkersLostError) as err:
         print(f"climb: error: {err}", file=sys.stderr)
+        print(continue_line(run_dir, cfg.train.total_steps), file=sys.stderr)
         return 1
+    except LevelRejectedError as err:  # a config error found by the workers' envs: exit 2
+        print(f"climb: error: {err}", file=sys.stderr)
+        print(continue_line(run_dir, cfg.train.total_steps), file=sys.stderr)
+        return EXIT_USAGE
     _print_summary("train", result)
     # Ctrl-C / SIGTERM: the driver already wrote a checkpoint; 130 tells scripts the run is not finished
-    return 130 if isinstance(result, dict) and result.get("interrupted") else 0
+    if isinstance(result, dict) and result.get("interrupted"):
+        print(continue_line(run_dir, cfg.train.total_steps), flush=True)
+        return 130
+    return 0
+
+
+def continue_line(run_dir: Path, total_steps: int) -> str:
+    """What a run that ended early saved, and the command that continues it: ``climb: saved ... (env step N
+    of M); continue with: climb train RUN/config.yaml --resume RUN`` (or that nothing was saved)."""
+    import json
+
+    from cluster.checkpoint import latest_checkpoint
+
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        return (f"climb: no checkpoint was written in {run_dir} (checkpoint.every iterations, none reached); "
+                "start again with the same command")
+    try:
+        steps = json.loads(ckpt.with_suffix(".json").read_text())["counters"]["total_steps"]
+        at = f" (env step {steps} of {total_steps})"
+    except (OSError, ValueError, KeyError, TypeError):
+        at = ""
+    config = run_dir / "config.yaml"
+    return f"climb: saved {ckpt}{at}; continue with: climb train {config} --resume {run_dir}"
 
 
 # ------------------------------------------------------------------------------------------------

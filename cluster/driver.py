@@ -28,7 +28,6 @@ restores all of that from its own checkpoint.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import os
@@ -63,10 +62,15 @@ def run_loop(run: Run) -> bool:
         loop.finish()
     except KeyboardInterrupt:
         interrupted = True
+        run.end_progress()  # the message on a line of its own, not after the bar
         log.warning("interrupted: writing a checkpoint before exiting")
     except (WorkersLostError, LevelRejectedError):
-        with contextlib.suppress(Exception):
+        run.end_progress()
+        try:
             run.checkpoint()
+        except Exception as err:  # noqa: BLE001 - e.g. the learner went with the lost node
+            log.warning("the checkpoint at the stop could not be written (%s: %s); the last one written "
+                        "is the one to resume from", type(err).__name__, " ".join(str(err).split())[:200])
         raise
     if run.saved_iteration != run.counters.iteration:
         run.checkpoint()

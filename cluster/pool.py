@@ -31,12 +31,12 @@ from cluster.backend import RayBackend
 from cluster.build import WorkerSpec
 from cluster.errors import LevelRejectedError, WorkersLostError
 
-__all__ = ["WORKER_RECOVERY_TIMEOUT_S", "WorkerPool"]
+__all__ = ["RECOVERY_LOG_EVERY_S", "WorkerPool"]
 
 log = logging.getLogger(__name__)
 
-#: How long the driver waits for a restarted worker to come back (its constructor builds K envs).
-WORKER_RECOVERY_TIMEOUT_S = 300.0
+#: While a restarted worker is awaited (``workers.recovery_timeout_s``), the time left is logged this often.
+RECOVERY_LOG_EVERY_S = 15.0
 
 
 @dataclass
@@ -81,8 +81,10 @@ class WorkerPool:
 
     def __init__(self, spec: WorkerSpec, num_workers: int, max_restarts: int, cpus_per_worker: float,
                  on_change=None, backend=None, spread: bool = False,
-                 resources: dict[str, float] | None = None, keep_batch=None, wait: bool = True):
+                 resources: dict[str, float] | None = None, keep_batch=None, wait: bool = True,
+                 recovery_timeout_s: float = 120.0):
         self.backend = backend if backend is not None else RayBackend()
+        self.recovery_timeout_s = float(recovery_timeout_s)
         self.spec = spec
         self.k = spec.num_envs
         self.slots = [_Slot(i, self.backend.start_actor(RolloutWorker, spec, i, max_restarts=max_restarts,
@@ -205,28 +207,34 @@ class WorkerPool:
         """Wait for worker i's restart (Ray re-runs its constructor), count it, re-send weights and levels."""
         slot = self.slots[i]
         exc = self.backend.exceptions
-        deadline = time.monotonic() + WORKER_RECOVERY_TIMEOUT_S
+        limit = self.recovery_timeout_s
+        start = time.monotonic()
+        deadline, next_log = start + limit, start + RECOVERY_LOG_EVERY_S
+        lost = WorkersLostError(f"rollout worker {i} did not come back within {limit:.0f} s "
+                                "(workers.recovery_timeout_s)")
+        ref = slot.actor.info.remote()
         while True:
+            now = time.monotonic()
+            if now >= next_log:
+                log.warning("waiting for rollout worker %d to come back: %.0f s of %.0f s left "
+                            "(workers.recovery_timeout_s)", i, max(0.0, deadline - now), limit)
+                next_log += RECOVERY_LOG_EVERY_S
+            if now >= deadline:
+                raise lost
             try:
-                timeout = max(1.0, deadline - time.monotonic())
-                info = self.backend.get(slot.actor.info.remote(), timeout=timeout)
+                info = self.backend.get(ref, timeout=max(0.5, min(next_log, deadline) - now))
                 break
             except exc.ActorUnavailableError:
                 # "temporarily unavailable: the actor is restarting": ask again until it is back.
-                if time.monotonic() > deadline:
-                    raise WorkersLostError(
-                        f"rollout worker {i} did not come back within {WORKER_RECOVERY_TIMEOUT_S:.0f} s"
-                    ) from None
                 time.sleep(0.2)
+                ref = slot.actor.info.remote()
             except exc.RayActorError as err:
                 raise WorkersLostError(
                     f"rollout worker {i} died and could not be restarted (workers.max_restarts exhausted or "
                     f"its node is gone): {' '.join(str(err).split())[:300]}"
                 ) from None
             except exc.GetTimeoutError:
-                raise WorkersLostError(
-                    f"rollout worker {i} did not come back within {WORKER_RECOVERY_TIMEOUT_S:.0f} s"
-                ) from None
+                continue  # still pending (e.g. no node has room yet): keep the same call, say the time left
         if info["incarnation"] != slot.incarnation:
             self.restarts += 1
             slot.restarts += 1

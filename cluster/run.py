@@ -160,7 +160,8 @@ class Run:
             return WorkerPool(setup.worker_spec, w.num_workers, w.max_restarts, w.cpus_per_worker,
                               on_change=self._write_workers_file, backend=self.backend,
                               spread=w.placement == "spread", resources=w.resources,
-                              keep_batch=self._keep_batch, wait=wait)
+                              keep_batch=self._keep_batch, wait=wait,
+                              recovery_timeout_s=w.recovery_timeout_s)
 
         if together:
             # the workers start their processes, import and build their envs while the learner builds
@@ -353,6 +354,12 @@ class Run:
             self.pbar.set_postfix({"steps/s": f"{sps:.0f}", "return": f"{ret:.1f}",
                                    "level": f"{curriculum[tags.CURRICULUM_LEVEL_MEAN]:.3g}"}, refresh=True)
         self._logging_sec = time.perf_counter() - t_log
+
+    def end_progress(self) -> None:
+        """Close the progress bar (its line ends), so that a message printed next stands on its own line."""
+        if self.pbar is not None:
+            self.pbar.close()
+            self.pbar = None
 
     def show_progress(self, pending_steps: int) -> None:
         """Move the bar as batches arrive (a TRPO iteration of the default config takes many seconds)."""

@@ -102,6 +102,10 @@ class WorkersConfig:
     """Ray ``max_restarts`` of each worker actor: a worker process that dies is restarted this many
     times (then the run fails). -1 means unlimited. A worker whose node is lost is restarted the same
     way, on a node that has room."""
+    recovery_timeout_s: float = 120.0
+    """How long the driver waits for a restarted worker to answer (its constructor builds its envs; a worker
+    whose node is gone waits for room on another) before the run stops with a checkpoint; it logs the time
+    left every 15 s meanwhile. In [1, 86400]."""
     placement: str = "spread"
     """Where Ray puts the worker actors: ``spread`` (Ray's ``SPREAD`` strategy: over all the nodes that
     have room, in turn) or ``default`` (Ray's default: the driver's node first, others when it is busy).
@@ -119,6 +123,7 @@ class WorkersConfig:
         check_range("torch_threads", self.torch_threads, 1, 256)
         check_range("cpus_per_worker", self.cpus_per_worker, 0.0, 256.0, low_open=True)
         check_range("max_restarts", self.max_restarts, -1, None)
+        check_range("recovery_timeout_s", self.recovery_timeout_s, 1.0, 86400.0)
         check_choice("placement", self.placement, self.PLACEMENTS)
         for name, amount in self.resources.items():
             if not isinstance(name, str) or not name or name in ("CPU", "GPU", "memory"):

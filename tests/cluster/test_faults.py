@@ -230,6 +230,7 @@ def test_ctrl_c_on_climb_train_checkpoints_and_exits_cleanly(ray_session, tmp_pa
     assert proc.returncode == 130, out[-3000:]  # the CLI's "interrupted, checkpoint written" exit code
     assert "Traceback" not in out
     assert "Interrupted at env step" in out
+    assert f"; continue with: climb train {run_dir}/config.yaml --resume {run_dir}" in out
     state = load_checkpoint(run_dir)
     assert 2 * 256 <= state["counters"]["total_steps"] < 200 * 256
     # and it resumes from there (in this process, on the shared Ray)
@@ -261,9 +262,12 @@ def test_a_level_the_env_refuses_during_training_is_one_line_a_checkpoint_and_ex
     code = main(["train", str(cfg_path), "--logdir", str(tmp_path / "runs"), "--set", "logging.run_name=rej",
                  "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1, err
+    assert code == 2 and len(err) == 2, err  # the error, then what was saved and how to continue
     assert err[0].startswith("climb: error: curriculum: tests.cluster.fault_envs:RejectLevelsLater-v0 "
                              "rejected the level {'x_init': 0.5} of env ")
     assert "after 2 resets" in err[0]
-    state = load_checkpoint(tmp_path / "runs" / "rej")  # written before the run stopped
+    run = tmp_path / "runs" / "rej"
+    assert err[1].startswith(f"climb: saved {run}/checkpoints/ckpt_") and err[1].endswith(
+        f"of 4000); continue with: climb train {run}/config.yaml --resume {run}")
+    state = load_checkpoint(run)  # written before the run stopped
     assert 0 < state["counters"]["total_steps"] < 4000
