@@ -338,7 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval_parser(sub)
 
     p = sub.add_parser("submit", help="submit `climb train CONFIG` as a Ray job to a running cluster")
-    p.add_argument("config", help="experiment YAML inside the uploaded working dir, or a shipped name")
+    p.add_argument("config", help="experiment YAML (anywhere: one outside the uploaded sources travels "
+                                  "resolved in the job's environment) or a shipped name")
     p.add_argument("--address", required=True, help="Ray job server, e.g. http://HOST:8265")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override (repeatable)")

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import difflib
 import logging
+import os
 import typing
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -196,19 +197,37 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> ExperimentCo
     """Read a YAML experiment file, apply ``--set`` overrides, build and validate the config.
 
     Args:
-        path: YAML file, or the name of a shipped experiment (``default``; see :mod:`cluster.shipped`).
+        path: YAML file, the name of a shipped experiment (``default``; see :mod:`cluster.shipped`), or
+            ``env:NAME``: the YAML text in the environment variable NAME (what ``climb submit`` ships).
         overrides: ``"dotted.key=value"`` strings, applied in order after the file is read.
 
     Raises:
         ConfigError: neither a file nor a shipped name, not YAML, or any invalid field (named with its
             dotted path).
     """
-    path = shipped.resolve(path)
+    text, where = _config_text(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise ConfigError(f"config: {str(path)!r} is not valid YAML: {' '.join(str(err).split())}") from None
+        raise ConfigError(f"config: {where} is not valid YAML: {' '.join(str(err).split())}") from None
     return config_from_dict(data, overrides)
+
+
+#: ``climb train env:NAME`` reads the experiment's YAML from the environment variable NAME: how ``climb
+#: submit`` ships a config that is not inside the uploaded folder (a pip-installed climb has none).
+ENV_PREFIX = "env:"
+
+
+def _config_text(path: str | Path) -> tuple[str, str]:
+    """(YAML text, how to name it in errors) of a file, a shipped name or ``env:NAME``."""
+    name = str(path)
+    if name.startswith(ENV_PREFIX) and not Path(name).is_file():
+        var = name[len(ENV_PREFIX):]
+        if var not in os.environ:
+            raise ConfigError(f"config: {name!r}: the environment variable {var} is not set")
+        return os.environ[var], f"the YAML of ${var}"
+    resolved = shipped.resolve(path)
+    return resolved.read_text(), repr(str(resolved))
 
 
 def config_to_dict(cfg: ExperimentConfig) -> dict[str, Any]:

@@ -3,7 +3,10 @@
 ``climb submit CONFIG --address http://HOST:8265`` uploads the repository as the job's runtime-env
 ``working_dir`` (run folders, virtual environments, git data and checkpoints excluded) and starts
 ``climb train CONFIG ...`` as the job's entrypoint on the head node; inside the job ``RAY_ADDRESS``
-points at the cluster, so ``climb train`` joins it instead of starting an embedded Ray.
+points at the cluster, so ``climb train`` joins it instead of starting an embedded Ray. A CONFIG outside
+the repository (your own experiment file), or any CONFIG of a climb installed without its sources (which
+uploads nothing), travels as the resolved config in the job's environment (``CLIMB_JOB_CONFIG``; the job
+runs ``climb train env:CLIMB_JOB_CONFIG``).
 
 Which program runs the entrypoint: on a real cluster the image must have this package installed
 (docker/Dockerfile installs it), so the entrypoint is the ``climb`` console script. For a cluster whose
@@ -35,12 +38,13 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import yaml
 from ray.job_submission import JobSubmissionClient
 from ray.util import get_node_ip_address
 from ray.util.state import list_nodes
 
 from cluster.build import check_env
-from cluster.config import load_config
+from cluster.config import ENV_PREFIX, config_to_dict, load_config
 from cluster.errors import ConfigError
 
 __all__ = [
@@ -75,13 +79,12 @@ DEFAULT_EXCLUDES: tuple[str, ...] = (
 TERMINAL_STATES = ("SUCCEEDED", "FAILED", "STOPPED")
 
 
-def repo_root() -> Path:
-    """The folder holding this project's pyproject.toml (the default working dir of a job).
-
-    Falls back to the current folder when the package is installed without its sources.
-    """
+def repo_root() -> Path | None:
+    """The folder holding this project's pyproject.toml (the default working dir of a job), or None when
+    the package is installed without its sources (then a job uploads nothing: the cluster's image has the
+    package, and the config travels in the job's environment)."""
     root = Path(__file__).resolve().parents[1]
-    return root if (root / "pyproject.toml").is_file() else Path.cwd()
+    return root if (root / "pyproject.toml").is_file() else None
 
 
 def build_runtime_env(working_dir: str | Path, excludes: Iterable[str] = DEFAULT_EXCLUDES,
@@ -204,8 +207,13 @@ def _client(address: str):
 def submit_entrypoint(address: str, entrypoint: str, working_dir: str | Path | None = None,
                       excludes: Iterable[str] = DEFAULT_EXCLUDES, env_vars: dict[str, str] | None = None,
                       metadata: dict[str, str] | None = None, submission_id: str | None = None) -> str:
-    """Submit any shell ``entrypoint`` with the repository as working dir; returns the job id."""
-    runtime_env = build_runtime_env(working_dir or repo_root(), excludes, env_vars)
+    """Submit any shell ``entrypoint`` with the repository as working dir (none when there are no sources);
+    returns the job id."""
+    root = working_dir or repo_root()
+    if root is None:
+        runtime_env = {"env_vars": {"PYTHONUNBUFFERED": "1", **(env_vars or {})}}
+    else:
+        runtime_env = build_runtime_env(root, excludes, env_vars)
     return _client(address).submit_job(
         entrypoint=entrypoint, runtime_env=runtime_env, metadata=metadata, submission_id=submission_id
     )
@@ -218,8 +226,11 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
     """Validate the config locally, then submit ``climb train CONFIG`` as a Ray job.
 
     Args:
-        config_path: YAML inside ``working_dir`` (the job sees the uploaded copy, by relative path), or
-            the name of a shipped experiment (passed on as it is).
+        config_path: YAML inside ``working_dir`` (the job reads the uploaded copy, by relative path), the
+            name of a shipped experiment (passed on as it is), or any other YAML file: then the resolved
+            config (overrides applied) travels in the job's environment (``CLIMB_JOB_CONFIG``, read by
+            ``climb train env:CLIMB_JOB_CONFIG``), so a config of your own, and a pip-installed climb,
+            submit from anywhere.
         address: job server, e.g. ``http://HOST:8265``.
         overrides: ``--set`` strings passed on to the job (checked here first).
         logdir: ``--logdir`` for the job. Without it: on a head on this machine, ``logging.logdir``
@@ -237,7 +248,6 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
 
     Raises:
         ConfigError: invalid config or overrides (before anything is uploaded).
-        ConfigError: also when the config file is not inside the working dir.
         ConnectionError: nothing answers at ``address``.
     """
     cfg = load_config(config_path, overrides)
@@ -250,23 +260,39 @@ def submit_train(config_path: str | Path, address: str, overrides: Sequence[str]
             "uploaded copy of the working dir (run folders and *.pt files are not uploaded); give an "
             "absolute path on storage the cluster's nodes see, e.g. --set transfer.checkpoint=/runs/<run>"
         )
-    root = Path(working_dir or repo_root()).resolve()
-    if Path(config_path).is_file():
-        try:
-            job_config = Path(config_path).resolve().relative_to(root).as_posix()
-        except ValueError:
-            raise ConfigError(
-                f"config: {str(config_path)!r} is outside the uploaded working dir {str(root)!r}; put it "
-                "inside"
-            ) from None
-    else:  # a shipped experiment's name: the job's climb has the same shipped files
-        job_config = str(config_path)
+    root = Path(working_dir) if working_dir is not None else repo_root()
+    root = root.resolve() if root is not None else None
+    env_vars: dict[str, str] = {}
+    job_config = _uploaded_path(config_path, root)
+    if job_config is None:  # outside the upload, or no sources to upload: ship the resolved config itself
+        env_vars[CONFIG_ENV] = yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+        job_config, overrides = ENV_PREFIX + CONFIG_ENV, ()
+        (echo or log.warning)(f"{config_path} is not inside an uploaded source folder: the job gets the "
+                              f"resolved config (overrides applied) in ${CONFIG_ENV}")
     python, logdir = _program_and_logdir(address, cfg.logging.logdir, python, logdir, echo or log.warning)
     entrypoint = train_entrypoint(job_config, overrides, logdir, python)
+    excludes = job_excludes(root, cfg.logging.logdir, logdir) if root is not None else ()
     return submit_entrypoint(
-        address, entrypoint, root, excludes=job_excludes(root, cfg.logging.logdir, logdir),
-        metadata={"config": job_config}, submission_id=submission_id,
+        address, entrypoint, root, excludes=excludes, env_vars=env_vars,
+        metadata={"config": str(config_path)}, submission_id=submission_id,
     )
+
+
+#: The environment variable that carries a shipped config's YAML into the job (``climb train env:...``).
+CONFIG_ENV = "CLIMB_JOB_CONFIG"
+
+
+def _uploaded_path(config_path: str | Path, root: Path | None) -> str | None:
+    """The config's path inside the uploaded ``root`` as the job sees it, a shipped name as it is, or None:
+    a file outside ``root`` (or no ``root``: a pip-installed climb uploads no sources)."""
+    if not Path(config_path).is_file():
+        return str(config_path)  # a shipped experiment's name: the job's climb has the same shipped files
+    if root is None:
+        return None
+    try:
+        return Path(config_path).resolve().relative_to(root).as_posix()
+    except ValueError:
+        return None
 
 
 def _program_and_logdir(address: str, configured_logdir: str, python: str | None, logdir: str | None,

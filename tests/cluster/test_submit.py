@@ -69,8 +69,8 @@ def test_runtime_env_uploads_the_repo_without_venv_runs_git_or_checkpoints(tmp_p
 def test_submit_train_checks_the_config_before_any_upload(tmp_path):
     unreachable = "http://127.0.0.1:9"  # never contacted: the checks come first
     outside = tmp_path / "outside.yaml"
-    outside.write_text(TINY.read_text())
-    with pytest.raises(ConfigError, match="is outside the uploaded working dir"):
+    outside.write_text(TINY.read_text() + "\nbogus_section: 1\n")
+    with pytest.raises(ConfigError, match="bogus_section"):
         submit_train(outside, unreachable)
     with pytest.raises(ConfigError, match="train.total_steps: 0 is outside"):
         submit_train(TINY, unreachable, overrides=["train.total_steps=0"])
@@ -382,6 +382,55 @@ def test_climb_submit_trains_on_the_cluster_into_runs_of_the_submitting_folder(h
     assert [s for s, _ in read_scalars(run)["charts/episodic_return"]] == [128]
 
 
+def _sent(monkeypatch) -> dict:
+    import cluster.submit as submit_mod
+
+    sent: dict = {}
+    monkeypatch.setattr(submit_mod, "cluster_head", lambda *a, **k: None)
+    monkeypatch.setattr(submit_mod.JobSubmissionClient, "__init__", lambda self, address: None)
+    monkeypatch.setattr(submit_mod.JobSubmissionClient, "submit_job",
+                        lambda self, **kwargs: sent.update(kwargs) or "job-2")
+    return sent
+
+
+def test_a_config_outside_the_repository_travels_resolved_in_the_jobs_environment(tmp_path, monkeypatch):
+    from cluster.config import config_to_dict, load_config
+
+    mine = tmp_path / "my_experiment.yaml"
+    mine.write_text(TINY.read_text())
+    sent = _sent(monkeypatch)
+    assert submit_train(mine, "http://127.0.0.1:9", ["train.total_steps=512"], logdir="/runs") == "job-2"
+    argv = shlex.split(sent["entrypoint"])
+    assert argv[:3] == ["climb", "train", "env:CLIMB_JOB_CONFIG"] and "--set" not in argv
+    shipped_yaml = sent["runtime_env"]["env_vars"]["CLIMB_JOB_CONFIG"]
+    assert sent["runtime_env"]["working_dir"] == str(REPO)  # the code still goes with it
+    monkeypatch.setenv("CLIMB_JOB_CONFIG", shipped_yaml)
+    job_cfg = load_config("env:CLIMB_JOB_CONFIG")  # what the job's climb train reads
+    assert config_to_dict(job_cfg) == config_to_dict(load_config(mine, ["train.total_steps=512"]))
+    assert job_cfg.train.total_steps == 512
+
+
+def test_a_climb_without_its_sources_uploads_nothing_and_ships_the_config(monkeypatch):
+    import cluster.submit as submit_mod
+
+    sent = _sent(monkeypatch)
+    monkeypatch.setattr(submit_mod, "repo_root", lambda: None)  # as a pip-installed package finds itself
+    submit_train(TINY, "http://127.0.0.1:9", logdir="/runs")
+    assert "working_dir" not in sent["runtime_env"]
+    assert shlex.split(sent["entrypoint"])[2] == "env:CLIMB_JOB_CONFIG"
+    submit_train("default", "http://127.0.0.1:9", logdir="/runs")  # a shipped name goes as it is
+    assert shlex.split(sent["entrypoint"])[2] == "default"
+
+
+def test_an_env_config_that_is_missing_is_one_clear_error(monkeypatch):
+    from cluster.config import load_config
+    from cluster.errors import ConfigError
+
+    monkeypatch.delenv("CLIMB_NO_SUCH_VAR", raising=False)
+    with pytest.raises(ConfigError, match="the environment variable CLIMB_NO_SUCH_VAR is not set"):
+        load_config("env:CLIMB_NO_SUCH_VAR")
+
+
 def test_an_explicit_logdir_and_python_skip_asking_the_cluster(monkeypatch):
     import cluster.submit as submit_mod
 
@@ -394,3 +443,24 @@ def test_an_explicit_logdir_and_python_skip_asking_the_cluster(monkeypatch):
         entrypoint=entrypoint) or "job-1")
     assert submit_train(TINY, "http://127.0.0.1:9", logdir="/runs", python="/opt/climb/bin/python") == "job-1"
     assert shlex.split(sent["entrypoint"])[-2:] == ["--logdir", "/runs"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+@pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
+def test_a_config_file_of_your_own_submits_from_anywhere_and_trains(head, tmp_path, monkeypatch, capsys):
+    """``climb configs show``-style file outside the repository: the job trains from the shipped YAML."""
+    from cluster.checkpoint import latest_checkpoint, load_checkpoint
+
+    mine = tmp_path / "elsewhere" / "my_run.yaml"
+    mine.parent.mkdir()
+    mine.write_text(TINY.read_text())
+    monkeypatch.chdir(tmp_path)
+    code = cli.main(["submit", str(mine), "--address", head.address,
+                     "--set", "logging.run_name=mine", "--set", "train.total_steps=128"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.out[-3000:] + captured.err[-2000:]
+    assert "finished: SUCCEEDED" in captured.out
+    assert "the job gets the resolved config (overrides applied) in $CLIMB_JOB_CONFIG" in captured.err
+    run = tmp_path / "runs" / "mine"
+    assert load_checkpoint(latest_checkpoint(run))["counters"]["total_steps"] == 128
