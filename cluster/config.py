@@ -240,3 +240,29 @@ def config_to_dict(cfg: ExperimentConfig) -> dict[str, Any]:
     for key in _PLAIN_SECTIONS[1:]:
         out[key] = to_plain(getattr(cfg, key))
     return out
+
+
+def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def config_differences(cfg: ExperimentConfig) -> dict[str, Any]:
+    """The dotted keys whose values differ from the defaults (those of the run's algorithm for ``algo.*``)
+    with their values, plus ``name``, ``env.id``, ``algo.name`` and ``train.seed`` always: what tells a run
+    apart from the others (TensorBoard's HParams columns). Lists and mappings become their YAML text."""
+    base = config_from_dict({"algo": {"name": cfg.algo.name}})
+    mine, default = _flat(config_to_dict(cfg)), _flat(config_to_dict(base))
+    keys = ["name", "env.id", "algo.name", "train.seed"]
+    keys += [k for k in mine if k not in keys and mine[k] != default.get(k, object())]
+    out = {}
+    for k in keys:
+        v = mine[k]
+        out[k] = v if isinstance(v, bool | int | float | str) or v is None else \
+            yaml.safe_dump(v, default_flow_style=True, width=1000).strip()
+    return out

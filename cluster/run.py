@@ -40,7 +40,7 @@ from cluster import tags
 from cluster.actors import Learner
 from cluster.build import make_run_curriculum
 from cluster.checkpoint import save_checkpoint
-from cluster.config import config_to_dict
+from cluster.config import config_differences, config_to_dict
 from cluster.errors import LearnerDiedError, WorkersLostError
 from cluster.evaluate import eval_scalars, evaluate_levels, record_policy_video
 from cluster.perf import PerfRecorder
@@ -131,8 +131,9 @@ class Run:
         # (the checkpoint's own step was logged before it was written, so it stays).
         resumed = setup.resume_state is not None
         self.tb = TBLogger(self.run_dir, purge_step=self.counters.total_steps + 1 if resumed else None)
-        if not resumed:
-            self.tb.config(self.config_dict, 0)
+        # the config at every start, at the step it starts from: a resume's new settings show in the Text tab
+        self.tb.config(self.config_dict, self.counters.total_steps)
+        self.tb.hparams(config_differences(self.cfg), tags.HPARAMS_METRICS)
         self.pbar = tqdm(total=self.cfg.train.total_steps, initial=min(self.counters.total_steps,
                          self.cfg.train.total_steps), unit="step", dynamic_ncols=True,
                          smoothing=0.1) if progress else None

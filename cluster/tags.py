@@ -145,6 +145,10 @@ EVAL_VIDEO_FRAME = "eval/video_frame"
 EVAL_VIDEO_PATH = "eval/video_path"
 """The path of that mp4 (TensorBoard's TEXT tab)."""
 
+#: The metrics of a run's row in TensorBoard's HParams dashboard (read from its own curves).
+HPARAMS_METRICS = (EVAL_MAX_LEVEL_CLIMBED, CURRICULUM_HIGHEST_PASSED, CURRICULUM_LEVEL_MEAN,
+                   EVAL_SUCCESS_RATE, EVAL_RETURN, EPISODIC_RETURN, ENV_STEPS_PER_SEC)
+
 # Text.
 CONFIG_TEXT = "config"
 """The experiment config as YAML text (TensorBoard's TEXT tab)."""

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from torch.utils.tensorboard import SummaryWriter
+from torch.utils.tensorboard.summary import hparams as hparams_summary
 
 from cluster import tags
 from cluster.video import check_frames, write_mp4
@@ -102,6 +103,16 @@ class TBLogger:
         """The experiment config as YAML under the ``config`` tag (indented: markdown code block)."""
         body = yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=False)
         self.text(tags.CONFIG_TEXT, "\n".join("    " + line for line in body.splitlines()), step)
+
+    def hparams(self, hparams: Mapping[str, Any], metric_tags: Iterable[str]) -> None:
+        """This run's row in TensorBoard's HParams dashboard: ``hparams`` (``{dotted key: value}``; None
+        and other non-scalars become text) and the scalar tags shown as its metrics (TensorBoard reads
+        their values from this run's own curves)."""
+        clean = {k: v if isinstance(v, bool | int | float | str) else str(v) for k, v in hparams.items()}
+        exp, ssi, sei = hparams_summary(clean, dict.fromkeys(metric_tags, 0.0))
+        writer = self._writer._get_file_writer()
+        for summary in (exp, ssi, sei):
+            writer.add_summary(summary)
 
     # video --------------------------------------------------------------------------------------
 

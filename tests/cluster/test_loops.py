@@ -194,3 +194,28 @@ def test_ppo_runs_the_sync_loop_and_starts_from_a_trpo_run(tmp_path):
         assert 0 < scalars[tags.LEARNER_CPU_SHARE][-1][1] < 1
     finally:
         run.close()
+
+
+def test_tensorboard_has_the_config_at_every_start_and_an_hparams_row(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from cluster.tb import read_text
+
+    raw = {**TRPO, "name": "hp", "algo": {**TRPO["algo"], "max_kl": 0.02}, "checkpoint": {"every": 1}}
+    run = start(raw, tmp_path)
+    try:
+        SyncLoop(run).step()
+        ckpt = run.checkpoint()
+    finally:
+        run.close()
+    resumed = start({**raw, "train": {**raw["train"], "total_steps": 600}}, tmp_path, resume=ckpt)
+    resumed.close()
+    texts = read_text(tmp_path)
+    assert len(texts) == 2 and "total_steps: 600" in texts[-1] and "total_steps: 400" in texts[0]
+    acc = EventAccumulator(str(tmp_path))
+    acc.Reload()
+    plugin = acc.PluginTagToContent("hparams")
+    session = next(v for k, v in plugin.items() if "session_start" in k)
+    assert b"max_kl" in session and b"Pendulum-v1" in session and b"train.seed" in session
+    experiment = next(v for k, v in plugin.items() if k.endswith("experiment"))
+    assert tags.EVAL_MAX_LEVEL_CLIMBED.encode() in experiment
