@@ -29,44 +29,16 @@ for _path in (ROOT, ROOT / "benchmarks"):
 
 from machine import cpu_model, write_report  # noqa: E402  (benchmarks/machine.py, next to this script)
 
-from cluster.evaluate import course_options, load_policy, run_episodes  # noqa: E402
-
-#: bootstrap draws of each interval
-REPS = 5_000
+from cluster.report import REPS, bootstrap_mean  # noqa: E402
+from cluster.report import parse_seeds as report_seeds  # noqa: E402
+from cluster.report import variant_family as run_family  # noqa: E402
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``1000-1009`` -> [1000, ..., 1009]; ``3,7,9`` -> [3, 7, 9]."""
     try:
-        if "-" in text:
-            lo, hi = (int(v) for v in text.split("-"))
-            seeds = list(range(lo, hi + 1))
-        else:
-            seeds = [int(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seeds: {text!r} is neither LOW-HIGH nor a,b,c") from None
-    if not seeds or min(seeds) < 0:
-        raise argparse.ArgumentTypeError(f"--seeds: {text!r} names no seed in [0, inf)")
-    return seeds
-
-
-def run_family(checkpoint: str | Path, angles: list[float], seeds: list[int], episodes: int,
-               episode_seed: int = 0) -> dict[float, dict[int, list[dict]]]:
-    """``{angle: {variant seed: per-episode stats}}`` (``cluster.evaluate.run_episodes``' records)."""
-    cfg, policy, _ = load_policy(checkpoint)
-    return {a: {s: run_episodes(cfg, policy, episodes, episode_seed, course_options(f"variant-{a:g}-{s}"))[0]
-                for s in seeds} for a in angles}
-
-
-def bootstrap_mean(table: np.ndarray, reps: int = REPS, seed: int = 0) -> tuple[float, float, float]:
-    """(mean, low, high): the mean of a (variants, episodes) table with a 95% two-level bootstrap interval."""
-    rng = np.random.default_rng(seed)
-    v, e = table.shape
-    rows = rng.integers(v, size=(reps, v))
-    cols = rng.integers(e, size=(reps, v, e))
-    draws = table[rows[..., None], cols].mean(axis=(1, 2))
-    lo, hi = np.quantile(draws, [0.025, 0.975])
-    return float(table.mean()), float(lo), float(hi)
+        return report_seeds(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--seeds: {err}") from None
 
 
 def angle_row(angle: float, by_seed: dict[int, list[dict]]) -> tuple[str, float]:

@@ -7,6 +7,7 @@ Subcommands::
     climb eval RUN_OR_CHECKPOINT [--episodes N] [--course PRESET|variant-ANGLE-SEED] [--level KEY=VALUE ...]
                [--video out.mp4] [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
+    climb report RUN_OR_SWEEP [--out DIR] [--episodes N] [--slopes ...] [--variants SEEDS] [--no-policy]
     climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
     climb --version
@@ -116,8 +117,32 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
     return dest, dest / resume.relative_to(run_dir)
 
 
+def _write_run_config(run_dir: Path, cfg: Any, where: str) -> None:
+    """Create the run folder (a one-line error naming ``where`` when it cannot be written) and write its
+    config.yaml, keeping an earlier part's config under ``config.until-<time>.yaml`` when it differs."""
+    from cluster.config import config_to_dict
+
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise _UsageError(f"{where}: cannot write the run folder {run_dir}: {err.strerror or err}") from None
+    config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+    if config_file.is_file() and config_file.read_text() != text:
+        # a resume with other settings: keep the config the earlier part of the run used
+        stamp = _dt.datetime.fromtimestamp(config_file.stat().st_mtime, _dt.UTC).strftime("%Y%m%d-%H%M%S")
+        kept, n = run_dir / f"config.until-{stamp}.yaml", 1
+        while kept.exists():
+            n += 1
+            kept = run_dir / f"config.until-{stamp}-{n}.yaml"
+        config_file.replace(kept)
+    config_file.write_text(text)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
-    from cluster.config import config_to_dict, load_config
+    from cluster.config import load_config
 
     cfg = load_config(args.config, args.set)  # before torch, MuJoCo and Ray load: a typo costs no seconds
     from cluster.build import check_env
@@ -143,24 +168,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if args.copy_to is not None:
         run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        probe = run_dir / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        where = "--copy-to" if args.copy_to else "--resume" if resume else "--logdir / logging.logdir"
-        raise _UsageError(f"{where}: cannot write the run folder {run_dir}: {err.strerror or err}") from None
-    config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
-    if config_file.is_file() and config_file.read_text() != text:
-        # a resume with other settings: keep the config the earlier part of the run used
-        stamp = _dt.datetime.fromtimestamp(config_file.stat().st_mtime, _dt.UTC).strftime("%Y%m%d-%H%M%S")
-        kept, n = run_dir / f"config.until-{stamp}.yaml", 1
-        while kept.exists():
-            n += 1
-            kept = run_dir / f"config.until-{stamp}-{n}.yaml"
-        config_file.replace(kept)
-    config_file.write_text(text)
+    _write_run_config(run_dir, cfg, "--copy-to" if args.copy_to else "--resume" if resume else
+                      "--logdir / logging.logdir")
     print(f"climb: run folder {run_dir}" + (f" (resuming {resume})" if resume else ""), flush=True)
     try:
         result = train(cfg, run_dir, resume=resume, address=address, progress=not args.no_progress)
@@ -293,6 +302,42 @@ def _cmd_configs(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from cluster.report import DEFAULT_SLOPES, parse_seeds, report, runs_in
+
+    if args.episodes < 1:
+        raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")
+    try:
+        runs_in(args.path)
+        seeds = parse_seeds(args.variants) if args.variants else ()
+        out = Path(args.out) if args.out else Path(args.path) / "report"
+        command = "climb report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else ""
+        slopes = () if args.no_policy else (args.slopes or DEFAULT_SLOPES)
+        md = report(args.path, out, slopes=slopes, episodes=args.episodes,
+                    variant_seeds=seeds, angles=args.angles, command=command)
+    except ValueError as err:  # not a run folder, bad --variants, ...
+        raise _UsageError(str(err)) from None
+    print(f"climb: wrote {md} and {md.parent / 'curves.png'}")
+    return 0
+
+
+def _add_report_parser(sub) -> None:
+    p = sub.add_parser("report", help="curves, the final policy's level grid (and variant family) of a run, "
+                                      "or of a folder of runs with the aggregate over them")
+    p.add_argument("path", metavar="RUN_OR_SWEEP", help="a run folder, or a folder of run folders")
+    p.add_argument("--out", default=None, help="folder for report.md and curves.png (default: PATH/report)")
+    p.add_argument("--episodes", type=int, default=5, help="deterministic episodes per slope (default 5)")
+    p.add_argument("--slopes", type=float, nargs="+", default=None,
+                   help="the level grid's slopes in degrees (default: the headline ladder's, 0 10 20 25 30 "
+                        "33 36 40 45)")
+    p.add_argument("--variants", default=None, metavar="SEEDS",
+                   help="also the variant family at --angles, e.g. 1000-1009 (seeds no training uses)")
+    p.add_argument("--angles", type=float, nargs="+", default=[0.0, 10.0, 20.0, 30.0, 36.0],
+                   help="steepest slopes of the variants (degrees)")
+    p.add_argument("--no-policy", action="store_true", help="curves and event-file facts only (no episodes)")
+    p.set_defaults(func=_cmd_report)
+
+
 def _add_eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a trained policy, optionally writing a video")
     p.add_argument("path", metavar="RUN_OR_CHECKPOINT",
@@ -336,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_train)
 
     _add_eval_parser(sub)
+    _add_report_parser(sub)
 
     p = sub.add_parser("submit", help="submit `climb train CONFIG` as a Ray job to a running cluster")
     p.add_argument("config", help="experiment YAML (anywhere: one outside the uploaded sources travels "
