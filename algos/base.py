@@ -1,7 +1,7 @@
 """The one interface every learning algorithm implements, so that nothing outside it asks which it is.
 
 The cluster code (learner actor, driver, transfer, evaluation) only ever talks to an algorithm
-through :class:`Algorithm`; which algorithm a run uses is named once, in ``cluster.registry``.
+through :class:`Algorithm`; which algorithm a run uses is named once, in ``cluster.config.registry``.
 A new algorithm is one module in ``algos/`` with a class that satisfies this protocol, plus one
 registry line.
 

@@ -1,8 +1,8 @@
 """Value checks of the config dataclasses: one helper per kind of rule, one message style.
 
-Every config dataclass of the project (``algos.config``, ``cluster.sections``) validates its fields
+Every config dataclass of the project (``algos.config``, ``cluster.config.sections``) validates its fields
 in ``__post_init__`` with these helpers. They raise :class:`ValueError` whose message starts with
-the field name, ``"max_kl: 0.0 is outside (0, 1]"``; the YAML loader (``cluster.builder``) puts the
+the field name, ``"max_kl: 0.0 is outside (0, 1]"``; the YAML loader (``cluster.config.typed``) puts the
 dotted path of the section in front, ``"algo.max_kl: 0.0 is outside (0, 1]"``, so a user always
 reads ``section.key: value is outside [lo, hi]``.
 """

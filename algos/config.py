@@ -10,7 +10,7 @@ Invalid values raise :class:`ValueError` in ``__post_init__`` through the helper
 and the loader puts the section path in front.
 
 Long file: every algorithm's config in one place, each field documented where it is declared (most of the
-lines are those docstrings), so that one file is the reference ``python -m cluster.reference`` renders.
+lines are those docstrings), so that one file is the reference ``python -m cluster.config.reference`` renders.
 
 Sections in this file: NetConfig, TRPOConfig, PPOConfig, DDPGConfig, and ExplorationConfig with one nested
 config per exploration kind (GaussianNoiseConfig, OUNoiseConfig, PolyRLConfig).
@@ -331,7 +331,7 @@ class DDPGConfig:
     )
     """Shape of the deterministic actor mu(s) (tanh-bounded to the action box). A config mapping that names
     only some fields (e.g. ``{hidden_sizes: [64, 64]}``) keeps the relu / default init shown here for the
-    rest (cluster.config overlays a field's own default)."""
+    rest (cluster.config.loader overlays a field's own default)."""
 
     critic_net: NetConfig = field(
         default_factory=lambda: NetConfig(hidden_sizes=(400, 300), activation="relu", orthogonal_init=False)

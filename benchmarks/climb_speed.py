@@ -62,7 +62,7 @@ GOAL_RATIO, GOAL_LEARNER, GOAL_EVAL = 0.85, 0.10, 0.05
 # ------------------------------------------------------------------------------------------------
 def rung(cfg, slope: float) -> dict:
     """The curriculum rung of ``cfg`` at ``slope`` degrees (the lowest rung at or above it), whole."""
-    from cluster.build import make_run_curriculum
+    from cluster.runtime.factory import make_run_curriculum
 
     levels = make_run_curriculum(cfg).all_levels()
     at = [lv for lv in levels if float(lv.get("slope_deg", 0.0)) >= slope - 1e-9]
@@ -80,8 +80,8 @@ def _policy_worker(ckpt: str, level: dict, steps: int, seed: int, start, out) ->
     import torch
 
     torch.set_num_threads(1)
-    from cluster.build import make_env
-    from cluster.evaluate import load_policy
+    from cluster.runtime.evaluate import load_policy
+    from cluster.runtime.factory import make_env
 
     cfg, policy, _ = load_policy(ckpt)
     policy.seed(seed)
@@ -117,7 +117,7 @@ def ceiling(ckpt: str, cfg, level: dict, steps: int) -> dict:
 # ours: the run itself, resumed at a fixed level
 # ------------------------------------------------------------------------------------------------
 def scalars(run_dir: Path) -> dict[str, list[float]]:
-    from cluster.tb import read_scalars
+    from cluster.outputs.tb import read_scalars
 
     return {tag: [v for _, v in pts] for tag, pts in read_scalars(run_dir).items()}
 
@@ -171,7 +171,7 @@ def _config_of(ckpt: str) -> Path:
 def drift(run_dir: str, band: float = 5.0) -> list[tuple[float, float, float, int, int]]:
     """(level band, median iteration s in the first half of the run, in the second, n first, n second):
     the level bands (of ``curriculum/level_mean``) that both halves visited."""
-    from cluster.tb import read_scalars
+    from cluster.outputs.tb import read_scalars
 
     s = read_scalars(run_dir)
     it = dict(s["perf/iteration_sec"])
@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     command = "OMP_NUM_THREADS=1 python benchmarks/climb_speed.py " + shlex.join(
         argv if argv is not None else sys.argv[1:])
-    from cluster.evaluate import load_policy
+    from cluster.runtime.evaluate import load_policy
 
     cfg, _, state = load_policy(args.checkpoint)
     done = int(state["counters"]["total_steps"])

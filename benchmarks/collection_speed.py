@@ -8,9 +8,9 @@ weights) and the same batch length (``--steps`` per env per round):
 * ``1 bare process``: the same collector alone in a ``multiprocessing`` process, without the Ray client
   threads that share this process with ``plain``: a second baseline, so a slow ``plain`` cannot flatter
   the Ray rows;
-* ``ray x1`` / ``ray x2``: :class:`cluster.actors.RolloutWorker` actors driven the way the TRPO loop drives
-  them: each round one ``ray.put`` of the weights, ``set_weights`` on every worker, one ``sample`` per
-  worker, and the batches fetched back (so serialisation and transfer are inside the measurement);
+* ``ray x1`` / ``ray x2``: :class:`cluster.runtime.actors.RolloutWorker` actors driven the way the TRPO
+  loop drives them: each round one ``ray.put`` of the weights, ``set_weights`` on every worker, one ``sample``
+  per worker, and the batches fetched back (so serialisation and transfer are inside the measurement);
 * ``2 bare processes``: the machine's ceiling for two collectors, without Ray: two plain collectors in two
   ``multiprocessing`` processes start each round together and run it without any transfer. Two
   processes on two cores do not run at twice one process' speed on every machine (shared caches and
@@ -48,8 +48,8 @@ from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/m
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.trpo import TRPO  # noqa: E402
-from cluster.actors import remote_worker_class  # noqa: E402
-from cluster.build import EnvFactory, WorkerSpec, env_spaces, make_worker_policy  # noqa: E402
+from cluster.runtime.actors import remote_worker_class  # noqa: E402
+from cluster.runtime.factory import EnvFactory, WorkerSpec, env_spaces, make_worker_policy  # noqa: E402
 
 
 def proc_cpu_seconds(pid: int) -> float:

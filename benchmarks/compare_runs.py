@@ -34,7 +34,7 @@ if str(ROOT) not in sys.path:
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-from cluster import tags  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
 
 
 def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:

@@ -2,7 +2,7 @@
 
 Measured in ONE invocation (same machine, same minutes), each side training from scratch:
 
-* TRPO: ``cluster.driver.train`` (``--workers`` rollout workers x ``--trpo-envs-per-worker`` envs, a
+* TRPO: ``cluster.runtime.driver.train`` (``--workers`` rollout workers x ``--trpo-envs-per-worker`` envs, a
   Learner actor) against ``sb3_contrib.TRPO`` (one env, in-process). Same on-policy batch
   (``--trpo-batch`` env steps per update, split over our envs), 64-64 tanh policy and value nets, max
   KL 0.01, 15 CG iterations, damping 0.1, line search 10 x 0.8, 10 critic epochs of minibatch 128 at
@@ -43,8 +43,8 @@ if str(ROOT) not in sys.path:
 
 from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
 
-from cluster.config import config_from_dict  # noqa: E402
-from cluster.driver import train  # noqa: E402
+from cluster.config.loader import config_from_dict  # noqa: E402
+from cluster.runtime.driver import train  # noqa: E402
 
 #: What this machine did with the SB3 side when the speed goals were set (steps/s).
 REFERENCE = {"trpo": 1270.0, "ddpg": 95.0}

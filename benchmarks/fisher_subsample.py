@@ -46,8 +46,8 @@ from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.maths import flat_params  # noqa: E402
 from algos.trpo import TRPO, fisher_stride  # noqa: E402
-from cluster.checkpoint import load_checkpoint  # noqa: E402
-from cluster.config import load_config  # noqa: E402
+from cluster.config.loader import load_config  # noqa: E402
+from cluster.outputs.checkpoint import load_checkpoint  # noqa: E402
 
 HEADLINE = ROOT / "benchmarks" / "results" / "grooved_headline" / "curriculum"
 

@@ -27,7 +27,7 @@ for _path in (ROOT, ROOT / "benchmarks"):
 
 from machine import cpu_model, write_report  # noqa: E402  (benchmarks/machine.py, next to this script)
 
-from cluster.evaluate import evaluate  # noqa: E402
+from cluster.runtime.evaluate import evaluate  # noqa: E402
 
 PRESET = "preset"
 

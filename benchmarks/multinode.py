@@ -2,7 +2,7 @@
 
 Part 1, measured. One Ray cluster of two nodes on this machine (``ray.cluster_utils.Cluster``: each node
 its own raylet and object store, talking over loopback TCP) holds two sets of ``--workers`` rollout
-workers (``cluster.pool.WorkerPool``, the run's own code) and one learner actor on the head node:
+workers (``cluster.runtime.pool.WorkerPool``, the run's own code) and one learner actor on the head node:
 
 * ``one node``: all workers on the head node, with the learner and the driver;
 * ``two nodes``: the same number of workers, half of them on the second node (``workers.placement:
@@ -51,11 +51,11 @@ if str(ROOT) not in sys.path:
 from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
 
 from algos.storage import TransitionBatch  # noqa: E402
-from cluster.actors import Learner  # noqa: E402
-from cluster.backend import RayBackend  # noqa: E402
-from cluster.config import load_config  # noqa: E402
-from cluster.pool import WorkerPool  # noqa: E402
-from cluster.setup import prepare  # noqa: E402
+from cluster.config.loader import load_config  # noqa: E402
+from cluster.runtime.actors import Learner  # noqa: E402
+from cluster.runtime.backend import RayBackend  # noqa: E402
+from cluster.runtime.pool import WorkerPool  # noqa: E402
+from cluster.runtime.prepare import prepare  # noqa: E402
 
 LAYOUTS = ("one node", "two nodes")
 SCALE = (2, 4, 8, 16, 32, 64)

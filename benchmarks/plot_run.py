@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from cluster.report import plot_curves  # noqa: E402  (what `climb report` draws)
+from cluster.outputs.report import plot_curves  # noqa: E402  (what `climb report` draws)
 
 
 def plot(run_dir: Path, out: Path, title: str | None = None) -> Path:

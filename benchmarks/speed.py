@@ -5,7 +5,7 @@ Each round measures, one after another on the same machine:
 * **ceiling**: ``--workers`` processes, each stepping ``--envs-per-worker`` plain ``gym.make(--env)``
   envs with uniform random actions (no policy, no learner, no Ray): the most env steps per second the
   cores give this env;
-* **ours TRPO**: ``cluster.driver.train`` with ``--workers`` rollout workers x ``--envs-per-worker``
+* **ours TRPO**: ``cluster.runtime.driver.train`` with ``--workers`` rollout workers x ``--envs-per-worker``
   envs and ``--trpo-batch`` env steps per update (64-64 tanh nets, the settings of
   ``benchmarks/end_to_end.py``), env steps per second over the training loop (Ray start-up excluded,
   reported apart), and how the CPU seconds split between the learner, the workers and the driver;

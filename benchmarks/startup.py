@@ -1,21 +1,21 @@
 """Start-up of a local run: from the start of ``climb train`` to the first env step, phase by phase.
 
 Each repeat is a fresh process (``python benchmarks/startup.py --child ...``, spawned by this script) that
-runs ``cluster.cli.main(["train", CONFIG, "--set", ...])`` exactly as ``climb train`` does: local
-single-node mode (the embedded ``ray.init(address="local", ...)`` of ``cluster/driver.py``), the shipped
-config shrunk to one short iteration (``--set``), no progress bar. The child wraps, without changing them,
-the functions the start-up goes through and notes the wall-clock time (``time.time()``, one clock for all
-processes of the machine) at which each was entered and left:
+runs ``cluster.commands.cli.main(["train", CONFIG, "--set", ...])`` exactly as ``climb train`` does: local
+single-node mode (the embedded ``ray.init(address="local", ...)`` of ``cluster/runtime/driver.py``), the
+shipped config shrunk to one short iteration (``--set``), no progress bar. The child wraps, without changing
+them, the functions the start-up goes through and notes the wall-clock time (``time.time()``, one clock for
+all processes of the machine) at which each was entered and left:
 
 ==========================  ==========================================================================
 phase                       from ... to ...
 ==========================  ==========================================================================
-python + imports            the parent's ``Popen`` -> ``cluster.cli``, ``cluster.driver`` (torch, Ray,
-                            gymnasium, MuJoCo, ...) imported
-config + env check          ``cli.main`` entered -> ``cluster.driver.train`` entered (load_config,
+python + imports            the parent's ``Popen`` -> ``cluster.commands.cli``, ``cluster.runtime.driver``
+                            (torch, Ray, gymnasium, MuJoCo, ...) imported
+config + env check          ``cli.main`` entered -> ``cluster.runtime.driver.train`` entered (load_config,
                             ``check_env``: one env built and reset at every curriculum level)
 ray.init                    the embedded Ray started (``ray.init`` returned)
-prepare                     ``cluster.setup.prepare`` (env spaces, actor specs)
+prepare                     ``cluster.runtime.prepare.prepare`` (env spaces, actor specs)
 actors                      ``Run._start_actors``: the learner and every rollout worker up (process,
                             imports, algorithm, envs); see the per-actor lines below
 run setup                   the rest of ``Run.__init__`` (TensorBoard writer, ...)
@@ -76,9 +76,9 @@ def child(args) -> None:
 
     import ray
 
-    import cluster.cli as cli
-    import cluster.driver as driver
-    import cluster.run as run_mod
+    import cluster.commands.cli as cli
+    import cluster.runtime.driver as driver
+    import cluster.runtime.run as run_mod
     marks["imported"] = time.time()
     assert Path(driver.__file__).resolve().is_relative_to(tree), driver.__file__
 
@@ -121,8 +121,8 @@ def child(args) -> None:
 
             @ray.remote(num_cpus=0)
             def where():
-                import cluster.actors
-                return cluster.actors.__file__
+                import cluster.runtime.actors
+                return cluster.runtime.actors.__file__
             extra["worker_cluster_file"] = ray.get(where.remote(), timeout=120)
         except Exception as err:  # noqa: BLE001 - the timings stand without it
             extra["timeline_error"] = repr(err)

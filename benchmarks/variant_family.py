@@ -29,9 +29,9 @@ for _path in (ROOT, ROOT / "benchmarks"):
 
 from machine import cpu_model, write_report  # noqa: E402  (benchmarks/machine.py, next to this script)
 
-from cluster.report import REPS, bootstrap_mean  # noqa: E402
-from cluster.report import parse_seeds as report_seeds  # noqa: E402
-from cluster.report import variant_family as run_family  # noqa: E402
+from cluster.outputs.report import REPS, bootstrap_mean  # noqa: E402
+from cluster.outputs.report import parse_seeds as report_seeds  # noqa: E402
+from cluster.outputs.report import variant_family as run_family  # noqa: E402
 
 
 def parse_seeds(text: str) -> list[int]:

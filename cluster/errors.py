@@ -21,8 +21,8 @@ class ConfigError(ValueError):
 class LevelRejectedError(ConfigError):
     """An env refused a curriculum level while training (the run writes a checkpoint and stops).
 
-    Levels are checked against the env before any actor starts (``cluster.build.check_levels``), so this
-    means a level the check could not foresee, e.g. one a scheduler computed during the run.
+    Levels are checked against the env before any actor starts (``cluster.runtime.factory.check_levels``),
+    so this means a level the check could not foresee, e.g. one a scheduler computed during the run.
     """
 
 

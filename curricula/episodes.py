@@ -70,8 +70,8 @@ def competence(episode: EpisodeRecord, statistic: str) -> float:
 
 
 def new_generator(seed: int) -> np.random.Generator:
-    """The kind's own generator. ``seed`` is already a named stream of the run (``cluster.build`` passes
-    ``algos.seeding.int_seed(train.seed, CURRICULUM)``), so it is used as it is."""
+    """The kind's own generator. ``seed`` is already a named stream of the run (``cluster.runtime.factory``
+    passes ``algos.seeding.int_seed(train.seed, CURRICULUM)``), so it is used as it is."""
     return np.random.Generator(np.random.PCG64(int(seed)))
 
 

@@ -1,7 +1,8 @@
 """Curriculum kinds by name, for the config's ``curriculum`` section.
 
 ``KINDS`` maps a kind to its config dataclass (``curricula.config``) and its class; adding a scheduler
-is a module in curricula/ plus one line here (and its config field in ``cluster.sections.CurriculumConfig``).
+is a module in curricula/ plus one line here (and its config field in
+``cluster.config.sections.CurriculumConfig``).
 Each class is constructed as ``Class(config, num_envs, value_key=..., seed=...)``.
 """
 

@@ -124,8 +124,9 @@ class LearningProgressCurriculum(Curriculum):
 
     def _fit(self) -> None:
         # Imported here, not at the top: scikit-learn (with SciPy) costs ~1.2 CPU-s to import, and every
-        # process that builds a run (each rollout worker and the learner, via cluster.build) imports the
-        # curricula package, while only the driver's learning-progress curriculum ever fits a mixture.
+        # process that builds a run (each rollout worker and the learner, via cluster.runtime.factory)
+        # imports the curricula package, while only the driver's learning-progress curriculum ever fits a
+        # mixture.
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.mixture import GaussianMixture
 

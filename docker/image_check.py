@@ -68,7 +68,7 @@ def check_cli() -> None:
     listing = subprocess.run(["climb", "configs"], check=True, capture_output=True, text=True).stdout
     if not any(line.split()[:1] == ["default"] for line in listing.splitlines()):
         _fail(f"`climb configs` does not list the shipped experiment 'default':\n{listing}")
-    from cluster.config import load_config
+    from cluster.config.loader import load_config
 
     load_config("default")
     print(f"image_check: {version.strip()}; shipped experiments resolve by name")

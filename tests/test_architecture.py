@@ -25,7 +25,7 @@ LONG_FUNCTIONS: dict[str, str] = {
 
 
 def modules() -> dict[str, Path]:
-    """``{"cluster.run": path, ...}`` of every module of the four packages."""
+    """``{"cluster.runtime.run": path, ...}`` of every module of the four packages."""
     out = {}
     for package in PACKAGES:
         for path in sorted((REPO / package).rglob("*.py")):
@@ -39,7 +39,8 @@ MODULES = modules()
 
 
 def imported_project_modules(path: Path, module: str, top_level_only: bool = False) -> set[str]:
-    """Project modules that ``module`` imports (``from cluster import tags`` counts as cluster.tags)."""
+    """Project modules that ``module`` imports (``from cluster.outputs import tags`` counts as
+    cluster.outputs.tags)."""
     tree = ast.parse(path.read_text())
     nodes = tree.body if top_level_only else list(ast.walk(tree))
     found: set[str] = set()
@@ -116,7 +117,7 @@ def test_arrows_between_the_packages_point_one_way(package, allowed):
 def test_cluster_modules_import_at_the_top():
     """Only the CLI imports inside functions (its docstring says why: `climb --help` without torch)."""
     for name, path in MODULES.items():
-        if not name.startswith("cluster.") or name == "cluster.cli":
+        if not name.startswith("cluster.") or name == "cluster.commands.cli":
             continue
         tree = ast.parse(path.read_text())
         top = set(map(id, tree.body))
@@ -128,7 +129,7 @@ def test_cluster_modules_import_at_the_top():
 def test_algorithm_names_appear_in_cluster_only_in_the_registry():
     pattern = re.compile(r"""["'](trpo|ddpg)["']""")
     offenders = [f"{path.relative_to(REPO)}:{i}" for name, path in MODULES.items()
-                 if name.startswith("cluster.") and name != "cluster.registry"
+                 if name.startswith("cluster.") and name != "cluster.config.registry"
                  for i, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
     assert not offenders, offenders
 

@@ -164,7 +164,7 @@ def test_the_manual_pages_exist_and_the_readme_links_them():
 
 def test_config_reference_has_its_generator_markers_in_order():
     lines = (DOCS / "config.md").read_text(encoding="utf-8").splitlines()
-    begin = "<!-- BEGIN GENERATED: python -m cluster.reference -->"
+    begin = "<!-- BEGIN GENERATED: python -m cluster.config.reference -->"
     end = "<!-- END GENERATED -->"
     assert lines.count(begin) == 1 and lines.count(end) == 1
     assert lines.index(begin) < lines.index(end)

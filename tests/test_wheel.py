@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 import cluster
-from cluster import shipped
+from cluster.config import shipped
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("climb", "algos", "curricula", "cluster")

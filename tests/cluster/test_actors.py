@@ -19,8 +19,8 @@ from algos.config import DDPGConfig, ExplorationConfig, NetConfig, PolyRLConfig,
 from algos.networks import build_gaussian_policy  # noqa: E402
 from algos.normalizer import RunningMeanStd  # noqa: E402
 from algos.policy import make_weights  # noqa: E402
-from cluster.actors import RolloutWorker, concat_batches, remote_worker_class  # noqa: E402
-from cluster.build import LearnerSpec, WorkerSpec, env_spaces  # noqa: E402
+from cluster.runtime.actors import RolloutWorker, concat_batches, remote_worker_class  # noqa: E402
+from cluster.runtime.factory import LearnerSpec, WorkerSpec, env_spaces  # noqa: E402
 
 SMALL = NetConfig(hidden_sizes=(16,))
 TRPO_SMALL = TRPOConfig(policy_net=SMALL, value_net=SMALL, value_epochs=1)
@@ -306,7 +306,7 @@ def test_remote_workers_one_put_broadcast_and_two_returns(ray_session):
 def test_killed_worker_restarts_and_pool_resyncs(ray_session):
     """SIGKILL the worker process mid-sample: RayActorError, restart (new pid), weights and levels resent."""
     ray = ray_session
-    from cluster.pool import WorkerPool
+    from cluster.runtime.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=1), num_workers=1, max_restarts=2, cpus_per_worker=1)
     obs_dim, act_dim, _, _ = env_spaces("Pendulum-v1", {})
@@ -327,7 +327,7 @@ def test_killed_worker_restarts_and_pool_resyncs(ray_session):
 
 def test_worker_that_runs_out_of_restarts_is_a_clear_error(ray_session):
     from cluster.errors import WorkersLostError
-    from cluster.pool import WorkerPool
+    from cluster.runtime.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=1), num_workers=1, max_restarts=0, cpus_per_worker=1)
     _, meta_ref = pool.submit(0, 300_000)
@@ -339,7 +339,7 @@ def test_worker_that_runs_out_of_restarts_is_a_clear_error(ray_session):
 
 
 def test_pool_slices_levels_per_worker(ray_session):
-    from cluster.pool import WorkerPool
+    from cluster.runtime.pool import WorkerPool
 
     pool = WorkerPool(trpo_spec(num_envs=2), num_workers=2, max_restarts=0, cpus_per_worker=0.5)
     levels = [{"slope_deg": float(d)} for d in (1, 2, 3, 4)]
@@ -350,7 +350,7 @@ def test_pool_slices_levels_per_worker(ray_session):
 
 
 def test_learner_versions_metrics_and_state_round_trip():
-    from cluster.actors import Learner
+    from cluster.runtime.actors import Learner
 
     obs_dim, act_dim, low, high = env_spaces("Pendulum-v1", {})
     spec = LearnerSpec(algo="trpo", algo_config=TRPO_SMALL, obs_dim=obs_dim, act_dim=act_dim,
@@ -379,7 +379,7 @@ def test_learner_versions_metrics_and_state_round_trip():
 def test_learner_deferred_value_fit_reaches_the_driver_even_through_a_checkpoint():
     """update(defer=True) leaves value_loss to finish_update(); a state_dict() in between finishes
     the fit (the checkpoint holds the fitted value net) and keeps its metrics for the next finish_update()."""
-    from cluster.actors import Learner
+    from cluster.runtime.actors import Learner
 
     obs_dim, act_dim, low, high = env_spaces("Pendulum-v1", {})
     spec = LearnerSpec(algo="trpo", algo_config=TRPO_SMALL, obs_dim=obs_dim, act_dim=act_dim,
@@ -402,7 +402,7 @@ def test_learner_deferred_value_fit_reaches_the_driver_even_through_a_checkpoint
 
 
 def test_ddpg_learner_checkpoint_replay_is_optional():
-    from cluster.actors import Learner
+    from cluster.runtime.actors import Learner
 
     spec = LearnerSpec(algo="ddpg", algo_config=DDPGConfig(actor_net=SMALL, critic_net=SMALL, buffer_size=500,
                                                            learning_starts=10, batch_size=8),

@@ -1,4 +1,4 @@
-"""cluster.build: the one place that turns a config into objects."""
+"""cluster.runtime.factory: the one place that turns a config into objects."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import pickle
 import numpy as np
 import pytest
 
-from cluster import build
-from cluster.config import config_from_dict
+from cluster.config.loader import config_from_dict
 from cluster.errors import ConfigError
-from cluster.evaluate import eval_seed, evaluate_weights
+from cluster.runtime import factory as build
+from cluster.runtime.evaluate import eval_seed, evaluate_weights
 
 SMALL = {"hidden_sizes": [8]}
 TINY_TRPO = {"env": {"id": "Hopper-v5", "max_episode_steps": 20},

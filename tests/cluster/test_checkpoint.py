@@ -1,4 +1,4 @@
-"""cluster.checkpoint: round trips, keep-K, atomicity under interruption, and bad files."""
+"""cluster.outputs.checkpoint: round trips, keep-K, atomicity under interruption, and bad files."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from cluster import checkpoint as ckpt
-from cluster.checkpoint import (
+from cluster.outputs import checkpoint as ckpt
+from cluster.outputs.checkpoint import (
     CheckpointError,
     checkpoint_info,
     checkpoint_path,

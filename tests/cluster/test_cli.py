@@ -14,9 +14,9 @@ import yaml
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from cluster import cli  # noqa: E402
-from cluster.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint  # noqa: E402
-from cluster.config import config_from_dict, load_config  # noqa: E402
+from cluster.commands import cli  # noqa: E402
+from cluster.config.loader import config_from_dict, load_config  # noqa: E402
+from cluster.outputs.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 TINY = HERE / "configs" / "tiny_hopper_trpo.yaml"
@@ -46,12 +46,12 @@ def _ray_running() -> bool:
 @pytest.fixture
 def no_training(monkeypatch):
     """Fail the test if a command gets as far as the driver (validation must happen first)."""
-    import cluster.driver
+    import cluster.runtime.driver
 
     def must_not_run(*args, **kwargs):
-        raise AssertionError("cluster.driver.train was called for an invalid command")
+        raise AssertionError("cluster.runtime.driver.train was called for an invalid command")
 
-    monkeypatch.setattr(cluster.driver, "train", must_not_run)
+    monkeypatch.setattr(cluster.runtime.driver, "train", must_not_run)
     was_running = _ray_running()
     yield
     assert _ray_running() == was_running  # no Ray started either
@@ -64,7 +64,7 @@ def no_training(monkeypatch):
 
 def test_console_script_and_module_entry_point_show_every_command():
     script = Path(sys.executable).with_name("climb")
-    commands = [[sys.executable, "-m", "cluster.cli", "--help"]]
+    commands = [[sys.executable, "-m", "cluster.commands.cli", "--help"]]
     if script.exists():
         commands.append([str(script), "--help"])
     for cmd in commands:
@@ -146,7 +146,7 @@ def test_train_with_a_bad_config_prints_one_line(capsys, tmp_path, content, over
 def test_a_config_error_is_reported_before_torch_mujoco_or_ray_load(tmp_path):
     """The check that finds a misspelt key comes first: the process that reports it never imported the
     heavy libraries (seconds of imports), so the error comes at once."""
-    script = ("import sys; from cluster import cli; code = cli.main(['train', 'default', '--set', "
+    script = ("import sys; from cluster.commands import cli; code = cli.main(['train', 'default', '--set', "
               "'algo.max_kll=0.1']); heavy = sorted(m for m in ('torch', 'ray', 'mujoco') "
               "if m in sys.modules); print(code, heavy)")
     proc = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True,
@@ -275,8 +275,8 @@ def ray_two_cpus():
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_train_eval_resume_through_the_cli(ray_two_cpus, tmp_path, capsys):
-    from cluster import tags
-    from cluster.tb import read_scalars, read_text
+    from cluster.outputs import tags
+    from cluster.outputs.tb import read_scalars, read_text
 
     logdir = tmp_path / "runs"
     code, out, err = _run(["train", str(TINY), "--logdir", str(logdir), "--no-progress",
@@ -343,11 +343,12 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_130(tmp_path):
     import signal
     import time
 
-    from cluster import tags
-    from cluster.tb import read_scalars
+    from cluster.outputs import tags
+    from cluster.outputs.tb import read_scalars
 
     run = tmp_path / "runs" / "interrupted"
-    cmd = [sys.executable, "-m", "cluster.cli", "train", str(TINY), "--logdir", str(tmp_path / "runs"),
+    cmd = [sys.executable, "-m", "cluster.commands.cli", "train", str(TINY), "--logdir",
+           str(tmp_path / "runs"),
            "--no-progress", "--set", "logging.run_name=interrupted", "--set", "train.total_steps=10000000",
            "--set", "checkpoint.every=0"]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}

@@ -1,4 +1,5 @@
-"""cluster.config: the generic builder, the shipped configs, overrides, and every kind of bad config."""
+"""cluster.config.loader: the generic builder, the shipped configs, overrides, and every kind of bad
+config."""
 
 from __future__ import annotations
 
@@ -11,10 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from algos.config import DDPGConfig, ExplorationConfig, NetConfig, TRPOConfig
-from cluster.build import check_env, make_env
-from cluster.builder import build_dataclass
-from cluster.config import (
+from algos.config import DDPGConfig, ExplorationConfig, NetConfig, PPOConfig, TRPOConfig
+from cluster.config.loader import (
     ConfigError,
     apply_overrides,
     config_from_dict,
@@ -22,8 +21,10 @@ from cluster.config import (
     load_config,
     parse_override,
 )
-from cluster.sections import AlgoSection, EnvConfig, ExperimentConfig, TransferConfig
-from cluster.transfer import prepare_transfer
+from cluster.config.sections import AlgoSection, EnvConfig, ExperimentConfig, TransferConfig
+from cluster.config.typed import build_dataclass
+from cluster.runtime.factory import check_env, make_env
+from cluster.runtime.transfer import prepare_transfer
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((REPO / "configs").glob("*.yaml"))
@@ -132,7 +133,7 @@ def test_shipped_config_loads_and_round_trips(path):
     # through YAML text and back: what the CLI writes to run_dir/config.yaml and checkpoints store
     again = config_from_dict(yaml.safe_load(yaml.safe_dump(plain)))
     assert again == cfg
-    expected = {"trpo": TRPOConfig, "ddpg": DDPGConfig}[cfg.algo.name]
+    expected = {"trpo": TRPOConfig, "ddpg": DDPGConfig, "ppo": PPOConfig}[cfg.algo.name]
     assert isinstance(cfg.algo.config, expected)
     assert isinstance(cfg.exploration, ExplorationConfig)
 
@@ -181,8 +182,8 @@ def test_empty_config_uses_documented_defaults(tmp_path):
 
 def test_every_config_field_is_documented_where_it_is_declared():
     """Every field of every section (ours and the algorithms', nested ones too) has a docstring."""
-    from cluster import registry, sections
-    from cluster.reference import field_docs
+    from cluster.config import registry, sections
+    from cluster.config.reference import field_docs
 
     todo = [sections.EnvConfig, sections.AlgoSection, sections.WorkersConfig, sections.TrainConfig,
             sections.CheckpointConfig, sections.LoggingConfig, sections.CurriculumConfig,
@@ -335,13 +336,13 @@ def test_bad_config_raises_config_error_naming_the_field(raw, message):
 
 
 def test_parameters_of_another_exploration_kind_are_flagged(caplog):
-    with caplog.at_level("WARNING", logger="cluster.config"):
+    with caplog.at_level("WARNING", logger="cluster.config.loader"):
         config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "gaussian", "ou": {"sigma": 0.5},
                                                                      "polyrl": {"bond_length": 0.2},
                                                                      "gaussian": {"sigma": 0.2}}})
     assert "ou, polyrl have no effect with exploration.kind: 'gaussian'" in caplog.text
     caplog.clear()
-    with caplog.at_level("WARNING", logger="cluster.config"):
+    with caplog.at_level("WARNING", logger="cluster.config.loader"):
         config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "ou", "ou": {"sigma": 0.5}}})
         # a saved config lists every field at its value: the defaults of other kinds are not flagged
         saved = config_to_dict(config_from_dict({"algo": {"name": "ddpg"}, "exploration": {"kind": "ou"}}))

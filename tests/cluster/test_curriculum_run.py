@@ -13,15 +13,15 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster import tags  # noqa: E402
-from cluster.backend import InlineBackend  # noqa: E402
-from cluster.build import check_env  # noqa: E402
-from cluster.config import config_from_dict  # noqa: E402
+from cluster.config.loader import config_from_dict  # noqa: E402
 from cluster.errors import ConfigError  # noqa: E402
-from cluster.loops import SyncLoop  # noqa: E402
-from cluster.run import Run  # noqa: E402
-from cluster.setup import prepare  # noqa: E402
-from cluster.tb import read_scalars  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.tb import read_scalars  # noqa: E402
+from cluster.runtime.backend import InlineBackend  # noqa: E402
+from cluster.runtime.factory import check_env  # noqa: E402
+from cluster.runtime.loops import SyncLoop  # noqa: E402
+from cluster.runtime.prepare import prepare  # noqa: E402
+from cluster.runtime.run import Run  # noqa: E402
 
 SMALL = {"hidden_sizes": [8]}
 SLOPES = [{"slope_deg": 0.0}, {"slope_deg": 9.0}, {"slope_deg": 18.0}]

@@ -1,6 +1,7 @@
-"""End-to-end: short TRPO and DDPG runs through ``climb train`` (cluster.cli.main, in-process, on one shared
-``ray.init(num_cpus=2)``), TensorBoard events read back with TensorBoard's EventAccumulator, checkpoints
-that resume, a climb env run with ``climb eval --video``, bad configs and corrupted checkpoints."""
+"""End-to-end: short TRPO and DDPG runs through ``climb train`` (cluster.commands.cli.main, in-process, on
+one shared ``ray.init(num_cpus=2)``), TensorBoard events read back with TensorBoard's EventAccumulator,
+checkpoints that resume, a climb env run with ``climb eval --video``, bad configs and corrupted
+checkpoints."""
 
 from __future__ import annotations
 
@@ -19,9 +20,9 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster import tags  # noqa: E402
-from cluster.checkpoint import list_checkpoints, load_checkpoint  # noqa: E402
-from cluster.cli import main  # noqa: E402
+from cluster.commands.cli import main  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.checkpoint import list_checkpoints, load_checkpoint  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -205,7 +206,7 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
     videos = sorted((run_dir / "videos").glob("*.mp4"))  # video_every: 2 -> one training video
     assert len(videos) == 1 and _read_mp4(videos[0]).shape[0] == 8
 
-    from cluster.evaluate import evaluate
+    from cluster.runtime.evaluate import evaluate
 
     video = tmp_path / "eval.mp4"
     result = evaluate(run_dir, episodes=2, course="slope-18", video=video, seed=3)
@@ -227,7 +228,7 @@ def test_climb_env_run_and_eval_video(ray_session, tmp_path):
 def test_end_reason_names_the_climb_env_rule_that_ended_the_episode():
     import gymnasium
 
-    from cluster.evaluate import end_reason, format_report
+    from cluster.runtime.evaluate import end_reason, format_report
 
     env = gymnasium.make("climb/AntSlope-v0", course="flat", stall_steps=5, max_episode_steps=50)
     env.reset(seed=0)
@@ -255,7 +256,7 @@ def test_end_reason_names_the_climb_env_rule_that_ended_the_episode():
 def test_eval_course_override_is_the_preset_as_it_is():
     """``climb eval --course slope-27`` of a run trained with env.kwargs.slope_deg 9 evaluates 27 degrees."""
     from climb.env import ClimbAntEnv
-    from cluster.evaluate import course_options
+    from cluster.runtime.evaluate import course_options
 
     env = ClimbAntEnv(course="slope-18", slope_deg=9.0, friction=0.8)
     env.reset(seed=0, options={"start_x": 1.0})
@@ -292,7 +293,7 @@ def test_bad_config_and_corrupted_checkpoint_are_clear_errors(ray_session, tmp_p
     # a truncated checkpoint: resume and eval both refuse with a message that says so
     run_dir = tmp_path / "runs" / "trunc" / "checkpoints"
     run_dir.mkdir(parents=True)
-    from cluster.checkpoint import save_checkpoint
+    from cluster.outputs.checkpoint import save_checkpoint
 
     path = save_checkpoint(run_dir.parent, 1, {"counters": {"total_steps": 1}, "blob": np.zeros(10_000)})
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
@@ -308,8 +309,8 @@ def test_bad_config_and_corrupted_checkpoint_are_clear_errors(ray_session, tmp_p
 
 
 def test_workers_that_cannot_fit_fail_before_any_actor(ray_session, tmp_path):
-    from cluster.config import config_from_dict
-    from cluster.driver import train
+    from cluster.config.loader import config_from_dict
+    from cluster.runtime.driver import train
 
     cfg = config_from_dict(dict(TRPO_HOPPER, workers={"num_workers": 3, "cpus_per_worker": 1.0},
                                 train={"total_steps": 300, "steps_per_iteration": 150}))
@@ -320,9 +321,9 @@ def test_workers_that_cannot_fit_fail_before_any_actor(ray_session, tmp_path):
 def test_eval_level_overrides_drop_the_options_of_env_0s_rung():
     """``climb eval --level slope_deg=30`` of a run whose env 0 was on a ``{slope_deg: 33, groove_depth:
     0.2}`` rung evaluates 30 degrees with the ladder's own grooves; without overrides, the rung as it is."""
-    from cluster.build import make_run_curriculum
-    from cluster.config import config_from_dict
-    from cluster.evaluate import _saved_level
+    from cluster.config.loader import config_from_dict
+    from cluster.runtime.evaluate import _saved_level
+    from cluster.runtime.factory import make_run_curriculum
 
     ladder = [{"slope_deg": 30.0, "start_x": 2.0}, {"slope_deg": 33.0, "start_x": 2.0, "groove_depth": 0.2}]
     cfg = config_from_dict({"env": {"id": "climb/AntGroovedSlope-v0", "kwargs": {"course": "grooved-18"}},

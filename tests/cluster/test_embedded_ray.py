@@ -21,8 +21,8 @@ from tests.cluster.test_submit import LocalHead
 REPO = Path(__file__).resolve().parents[2]
 PROBE = """
 import sys, ray
-from cluster.config import load_config
-from cluster.driver import _init_ray
+from cluster.config.loader import load_config
+from cluster.runtime.driver import _init_ray
 if sys.argv[1] == "plain":
     ray.init()
 else:

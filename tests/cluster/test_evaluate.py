@@ -1,16 +1,16 @@
-"""cluster/evaluate.py as a whole: what the periodic and the command-line evaluations promise (deterministic
-actions, distinct and repeatable episode starts, a seed stream of their own, the "climbed" rule), on real
-Pendulum episodes and the learner's real weights."""
+"""cluster/runtime/evaluate.py as a whole: what the periodic and the command-line evaluations promise
+(deterministic actions, distinct and repeatable episode starts, a seed stream of their own, the "climbed"
+rule), on real Pendulum episodes and the learner's real weights."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cluster import evaluate as ev
-from cluster import tags
-from cluster.build import env_seed_base, env_spaces, learner_spec, make_algorithm
-from cluster.config import config_from_dict
+from cluster.config.loader import config_from_dict
+from cluster.outputs import tags
+from cluster.runtime import evaluate as ev
+from cluster.runtime.factory import env_seed_base, env_spaces, learner_spec, make_algorithm
 
 RAW = {"env": {"id": "Pendulum-v1", "max_episode_steps": 60},
        "algo": {"name": "trpo", "policy_net": {"hidden_sizes": [8]}, "value_net": {"hidden_sizes": [8]}},

@@ -32,19 +32,20 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster import tags  # noqa: E402
-from cluster.checkpoint import checkpoint_path, list_checkpoints, load_checkpoint  # noqa: E402
-from cluster.config import config_from_dict  # noqa: E402
-from cluster.driver import LearnerDiedError, train  # noqa: E402
-from cluster.tb import read_scalars  # noqa: E402
+from cluster.config.loader import config_from_dict  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.checkpoint import checkpoint_path, list_checkpoints, load_checkpoint  # noqa: E402
+from cluster.outputs.tb import read_scalars  # noqa: E402
+from cluster.runtime.driver import LearnerDiedError, train  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
-#: ``python -m cluster.cli`` with Python's Ctrl-C handler installed explicitly: a test suite started in the
-#: background (``cmd &``, CI runners) inherits an *ignored* SIGINT, which Python would otherwise keep.
+#: ``python -m cluster.commands.cli`` with Python's Ctrl-C handler installed explicitly: a test suite
+#: started in the background (``cmd &``, CI runners) inherits an *ignored* SIGINT, which Python would
+#: otherwise keep.
 CLI_WITH_SIGINT = (
     "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-    "sys.argv = ['climb', *sys.argv[1:]]; runpy.run_module('cluster.cli', run_name='__main__')"
+    "sys.argv = ['climb', *sys.argv[1:]]; runpy.run_module('cluster.commands.cli', run_name='__main__')"
 )
 
 
@@ -71,7 +72,7 @@ def hopper_trpo(num_workers: int, total: int, spi: int, **train_extra) -> dict:
 
 
 class TrainThread(threading.Thread):
-    """``cluster.driver.train`` in the background; keeps its result or exception."""
+    """``cluster.runtime.driver.train`` in the background; keeps its result or exception."""
 
     def __init__(self, cfg, run_dir: Path, **kwargs):
         super().__init__(daemon=True)
@@ -244,7 +245,7 @@ def test_a_level_the_env_refuses_during_training_is_one_line_a_checkpoint_and_ex
                                                                                       capsys):
     """The check before the run passes (a fresh env accepts the level); the workers' envs refuse it from
     their third reset on: the run stops with the level and the env named, after writing a checkpoint."""
-    from cluster.cli import main
+    from cluster.commands.cli import main
 
     data = {
         "name": "rejects",

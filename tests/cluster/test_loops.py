@@ -13,13 +13,14 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster import registry, tags  # noqa: E402
-from cluster.backend import InlineBackend  # noqa: E402
-from cluster.config import config_from_dict  # noqa: E402
-from cluster.loops import AsyncLoop, SyncLoop, mean_metrics  # noqa: E402
-from cluster.run import Run  # noqa: E402
-from cluster.setup import prepare  # noqa: E402
-from cluster.tb import read_scalars  # noqa: E402
+from cluster.config import registry  # noqa: E402
+from cluster.config.loader import config_from_dict  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.tb import read_scalars  # noqa: E402
+from cluster.runtime.backend import InlineBackend  # noqa: E402
+from cluster.runtime.loops import AsyncLoop, SyncLoop, mean_metrics  # noqa: E402
+from cluster.runtime.prepare import prepare  # noqa: E402
+from cluster.runtime.run import Run  # noqa: E402
 
 SMALL = {"hidden_sizes": [16]}
 TRPO = {
@@ -199,7 +200,7 @@ def test_ppo_runs_the_sync_loop_and_starts_from_a_trpo_run(tmp_path):
 def test_tensorboard_has_the_config_at_every_start_and_an_hparams_row(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from cluster.tb import read_text
+    from cluster.outputs.tb import read_text
 
     raw = {**TRPO, "name": "hp", "algo": {**TRPO["algo"], "max_kl": 0.02}, "checkpoint": {"every": 1}}
     run = start(raw, tmp_path)

@@ -33,15 +33,15 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster import tags  # noqa: E402
-from cluster.backend import InlineBackend, RayBackend  # noqa: E402
-from cluster.checkpoint import checkpoint_path, list_checkpoints, load_checkpoint  # noqa: E402
-from cluster.config import config_from_dict, load_config  # noqa: E402
-from cluster.driver import LearnerDiedError, train  # noqa: E402
+from cluster.config.loader import config_from_dict, load_config  # noqa: E402
 from cluster.errors import ConfigError, WorkersLostError  # noqa: E402
-from cluster.run import Run, check_nodes_hold_workers, workers_that_fit  # noqa: E402
-from cluster.setup import prepare  # noqa: E402
-from cluster.tb import read_scalars  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.checkpoint import checkpoint_path, list_checkpoints, load_checkpoint  # noqa: E402
+from cluster.outputs.tb import read_scalars  # noqa: E402
+from cluster.runtime.backend import InlineBackend, RayBackend  # noqa: E402
+from cluster.runtime.driver import LearnerDiedError, train  # noqa: E402
+from cluster.runtime.prepare import prepare  # noqa: E402
+from cluster.runtime.run import Run, check_nodes_hold_workers, workers_that_fit  # noqa: E402
 from tests.cluster.test_faults import TrainThread, wait_for, workers_file  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,4 +1,4 @@
-"""cluster.perf: the readings a run records to explain its speed, against files written here."""
+"""cluster.runtime.perf: the readings a run records to explain its speed, against files written here."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from cluster.perf import CpuShares, HostSampler, process_usage, rss_bytes
+from cluster.runtime.perf import CpuShares, HostSampler, process_usage, rss_bytes
 
 
 def _proc(tmp_path, load: str, stat: str):

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from cluster import reference
+from cluster.config import reference
 
 
 def test_committed_config_reference_is_fresh():
-    """Fails when a field, default or docstring changed without `python -m cluster.reference`."""
+    """Fails when a field, default or docstring changed without `python -m cluster.config.reference`."""
     text = reference.DOC.read_text()
-    assert reference.render_doc(text) == text, "docs/config.md is stale: run python -m cluster.reference"
+    assert reference.render_doc(text) == text, \
+        "docs/config.md is stale: run python -m cluster.config.reference"
     assert reference.main(["--check"]) == 0
 
 

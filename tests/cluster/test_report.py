@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cluster import cli
-from cluster.report import interval_estimates, iqm, parse_seeds, runs_in, steepest_climbed
+from cluster.commands import cli
+from cluster.outputs.report import interval_estimates, iqm, parse_seeds, runs_in, steepest_climbed
 from tests.script_module import REPO
 
 HEADLINE = REPO / "benchmarks/results/grooved_headline"

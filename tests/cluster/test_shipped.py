@@ -6,8 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from cluster import __version__, cli, shipped
-from cluster.config import load_config
+from cluster import __version__
+from cluster.commands import cli
+from cluster.config import shipped
+from cluster.config.loader import load_config
 from cluster.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]

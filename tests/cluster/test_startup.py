@@ -17,12 +17,12 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster.backend import InlineBackend  # noqa: E402
-from cluster.build import worker_spec  # noqa: E402
-from cluster.config import config_from_dict  # noqa: E402
-from cluster.pool import WorkerPool  # noqa: E402
-from cluster.run import Run  # noqa: E402
-from cluster.setup import prepare  # noqa: E402
+from cluster.config.loader import config_from_dict  # noqa: E402
+from cluster.runtime.backend import InlineBackend  # noqa: E402
+from cluster.runtime.factory import worker_spec  # noqa: E402
+from cluster.runtime.pool import WorkerPool  # noqa: E402
+from cluster.runtime.prepare import prepare  # noqa: E402
+from cluster.runtime.run import Run  # noqa: E402
 
 SMALL = {"hidden_sizes": [16]}
 TRPO = {

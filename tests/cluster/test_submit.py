@@ -16,9 +16,8 @@ import pytest
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from cluster import cli  # noqa: E402
-from cluster.config import ConfigError  # noqa: E402
-from cluster.submit import (  # noqa: E402
+from cluster.commands import cli  # noqa: E402
+from cluster.commands.submit import (  # noqa: E402
     DEFAULT_EXCLUDES,
     build_runtime_env,
     cluster_head,
@@ -32,6 +31,7 @@ from cluster.submit import (  # noqa: E402
     train_entrypoint,
     wait_for_job,
 )
+from cluster.config.loader import ConfigError  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -51,7 +51,8 @@ def test_train_entrypoint_quotes_every_argument():
     assert train_entrypoint("configs/default.yaml") == "climb train configs/default.yaml"
     cmd = train_entrypoint("configs/a b.yaml", ["env.kwargs.course=multi-slope", "name=my run"], "/data/runs",
                            python="/opt/py/bin/python")
-    assert shlex.split(cmd) == ["/opt/py/bin/python", "-m", "cluster.cli", "train", "configs/a b.yaml",
+    assert shlex.split(cmd) == ["/opt/py/bin/python", "-m", "cluster.commands.cli", "train",
+                                "configs/a b.yaml",
                                 "--set", "env.kwargs.course=multi-slope", "--set", "name=my run",
                                 "--logdir", "/data/runs"]
 
@@ -129,7 +130,7 @@ def test_docker_manifests_are_consistent_and_their_entrypoint_is_valid():
     import ray
     import yaml
 
-    from cluster.config import load_config
+    from cluster.config.loader import load_config
 
     dockerfile = (REPO / "docker" / "Dockerfile").read_text()
     pins = _pins()
@@ -298,7 +299,7 @@ def head():
 
 
 CHECK_UPLOAD = (
-    "import os, pathlib; from cluster.config import load_config; "
+    "import os, pathlib; from cluster.config.loader import load_config; "
     "names = set(os.listdir('.')); "
     "assert '.venv' not in names and '.git' not in names and 'runs' not in names, names; "
     "assert not list(pathlib.Path('.').rglob('*.pt')); "
@@ -335,7 +336,7 @@ def test_a_local_address_of_a_remote_head_gets_the_clusters_climb_and_a_logdir_w
     """`--address http://127.0.0.1:PORT` through a port-forward: the cluster, not the address, says remote."""
     from ray.job_submission import JobSubmissionClient
 
-    import cluster.submit as submit_mod
+    import cluster.commands.submit as submit_mod
 
     pod = {"hostname": "climb-head-x7k2p", "node_ip": "10.244.1.7",
            "session_dir": "/tmp/ray/session_2026-01-01_00-00-00_000001_7"}
@@ -362,8 +363,8 @@ def test_a_local_address_of_a_remote_head_gets_the_clusters_climb_and_a_logdir_w
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
 def test_climb_submit_trains_on_the_cluster_into_runs_of_the_submitting_folder(head, tmp_path, monkeypatch,
                                                                                capsys):
-    from cluster.checkpoint import latest_checkpoint, load_checkpoint
-    from cluster.tb import read_scalars
+    from cluster.outputs.checkpoint import latest_checkpoint, load_checkpoint
+    from cluster.outputs.tb import read_scalars
 
     monkeypatch.chdir(tmp_path)  # no --logdir: logging.logdir (runs) resolved here, not in Ray's session
     code = cli.main(["submit", str(TINY), "--address", head.address,
@@ -375,7 +376,7 @@ def test_climb_submit_trains_on_the_cluster_into_runs_of_the_submitting_folder(h
     job_id = job_line.split()[-1]
     assert f"ray job logs --follow {job_id} --address {head.address}" in out
     assert f"climb: job {job_id} finished: SUCCEEDED" in out
-    assert f"the job runs {sys.executable} -m cluster.cli" in captured.err
+    assert f"the job runs {sys.executable} -m cluster.commands.cli" in captured.err
     assert f"run folder parent: {tmp_path / 'runs'}" in captured.err
     run = tmp_path / "runs" / "submitted"
     assert load_checkpoint(latest_checkpoint(run))["counters"]["total_steps"] == 128
@@ -383,7 +384,7 @@ def test_climb_submit_trains_on_the_cluster_into_runs_of_the_submitting_folder(h
 
 
 def _sent(monkeypatch) -> dict:
-    import cluster.submit as submit_mod
+    import cluster.commands.submit as submit_mod
 
     sent: dict = {}
     monkeypatch.setattr(submit_mod, "cluster_head", lambda *a, **k: None)
@@ -394,7 +395,7 @@ def _sent(monkeypatch) -> dict:
 
 
 def test_a_config_outside_the_repository_travels_resolved_in_the_jobs_environment(tmp_path, monkeypatch):
-    from cluster.config import config_to_dict, load_config
+    from cluster.config.loader import config_to_dict, load_config
 
     mine = tmp_path / "my_experiment.yaml"
     mine.write_text(TINY.read_text())
@@ -411,7 +412,7 @@ def test_a_config_outside_the_repository_travels_resolved_in_the_jobs_environmen
 
 
 def test_a_climb_without_its_sources_uploads_nothing_and_ships_the_config(monkeypatch):
-    import cluster.submit as submit_mod
+    import cluster.commands.submit as submit_mod
 
     sent = _sent(monkeypatch)
     monkeypatch.setattr(submit_mod, "repo_root", lambda: None)  # as a pip-installed package finds itself
@@ -423,7 +424,7 @@ def test_a_climb_without_its_sources_uploads_nothing_and_ships_the_config(monkey
 
 
 def test_an_env_config_that_is_missing_is_one_clear_error(monkeypatch):
-    from cluster.config import load_config
+    from cluster.config.loader import load_config
     from cluster.errors import ConfigError
 
     monkeypatch.delenv("CLIMB_NO_SUCH_VAR", raising=False)
@@ -432,7 +433,7 @@ def test_an_env_config_that_is_missing_is_one_clear_error(monkeypatch):
 
 
 def test_an_explicit_logdir_and_python_skip_asking_the_cluster(monkeypatch):
-    import cluster.submit as submit_mod
+    import cluster.commands.submit as submit_mod
 
     def no_probe(*args, **kwargs):
         raise AssertionError("the cluster was asked although --python and --logdir were given")
@@ -450,7 +451,7 @@ def test_an_explicit_logdir_and_python_skip_asking_the_cluster(monkeypatch):
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
 def test_a_config_file_of_your_own_submits_from_anywhere_and_trains(head, tmp_path, monkeypatch, capsys):
     """``climb configs show``-style file outside the repository: the job trains from the shipped YAML."""
-    from cluster.checkpoint import latest_checkpoint, load_checkpoint
+    from cluster.outputs.checkpoint import latest_checkpoint, load_checkpoint
 
     mine = tmp_path / "elsewhere" / "my_run.yaml"
     mine.parent.mkdir()

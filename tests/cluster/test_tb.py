@@ -1,4 +1,5 @@
-"""cluster.tb and cluster.tags: real event files, read back with TensorBoard's own event reader."""
+"""cluster.outputs.tb and cluster.outputs.tags: real event files, read back with TensorBoard's own event
+reader."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from cluster import tags
-from cluster.tb import TBLogger, episode_means, read_scalars, read_text
+from cluster.outputs import tags
+from cluster.outputs.tb import TBLogger, episode_means, read_scalars, read_text
 
 EPISODES = [
     {"return": 10.0, "length": 100, "success": False, "max_height": 0.5, "max_distance": 2.0, "unstable": 0},

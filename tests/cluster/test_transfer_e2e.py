@@ -20,10 +20,10 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from cluster.checkpoint import list_checkpoints, load_checkpoint  # noqa: E402
-from cluster.cli import main  # noqa: E402
-from cluster.config import ConfigError, config_from_dict  # noqa: E402
-from cluster.transfer import prepare_transfer  # noqa: E402
+from cluster.commands.cli import main  # noqa: E402
+from cluster.config.loader import ConfigError, config_from_dict  # noqa: E402
+from cluster.outputs.checkpoint import list_checkpoints, load_checkpoint  # noqa: E402
+from cluster.runtime.transfer import prepare_transfer  # noqa: E402
 
 RUN_A = {
     "name": "source",
@@ -140,7 +140,7 @@ def test_mismatched_observation_size_is_one_line_before_ray_actors(run_a, tmp_pa
     assert not list_checkpoints(tmp_path / "runs" / "bad")
 
     # the driver itself refuses the same config before it creates any actor (no CLI in front of it)
-    from cluster import driver
+    from cluster.runtime import driver
 
     def no_actors(*args, **kwargs):
         raise AssertionError("an actor was created before the transfer was validated")
@@ -192,8 +192,8 @@ def test_worker_policy_copy_has_the_learner_structure(run_a):
     """The residual head changes the policy's structure: a worker built from the spec matches the learner
     (strict load of the broadcast weights), and acts exactly like the learner's policy."""
     from algos.transfer import TrunkResidual
-    from cluster.actors import Learner, RolloutWorker
-    from cluster.build import LearnerSpec, WorkerSpec, env_spaces
+    from cluster.runtime.actors import Learner, RolloutWorker
+    from cluster.runtime.factory import LearnerSpec, WorkerSpec, env_spaces
 
     cfg = _cfg(run_a)
     source = prepare_transfer(cfg)
@@ -224,10 +224,10 @@ def test_worker_policy_copy_has_the_learner_structure(run_a):
 def test_ddpg_transfer_residual_actor_and_critic_and_worker_copy(tmp_path):
     """DDPG through the same path (no Ray; a checkpoint in the driver's layout, from save_checkpoint)."""
     from algos.transfer import TrunkResidual
-    from cluster.actors import Learner, RolloutWorker
-    from cluster.build import LearnerSpec, WorkerSpec, env_spaces
-    from cluster.checkpoint import save_checkpoint
-    from cluster.config import config_to_dict
+    from cluster.config.loader import config_to_dict
+    from cluster.outputs.checkpoint import save_checkpoint
+    from cluster.runtime.actors import Learner, RolloutWorker
+    from cluster.runtime.factory import LearnerSpec, WorkerSpec, env_spaces
 
     data = {"env": {"id": "Hopper-v5"}, "exploration": {"kind": "none"},
             "algo": {"name": "ddpg", "actor_net": {"hidden_sizes": [8, 8]},

@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from cluster import tags
-from cluster.evaluate import eval_scalars
+from cluster.outputs import tags
+from cluster.runtime.evaluate import eval_scalars
 from curricula.base import level_names
 from curricula.stats import LevelStats
 from tests.curricula.records import episode, is_plain

@@ -1,20 +1,20 @@
 """The training driver: ``train(cfg, run_dir)``, Ray actors in, TensorBoard curves and checkpoints out.
 
 ``train`` connects to Ray (or starts an embedded single-node Ray: local single-node mode), prepares
-the run with no actor started (``cluster.setup.prepare``: resumed checkpoint, env spaces, transfer
+the run with no actor started (``cluster.runtime.prepare.prepare``: resumed checkpoint, env spaces, transfer
 source, actor specs), starts one ``Learner`` and ``workers.num_workers`` ``RolloutWorker`` actors
-(``cluster.run.Run``) and steps the algorithm's driver loop (``cluster.registry`` names it;
-``cluster.loops`` describes both) until ``train.total_steps``.
+(``cluster.runtime.run.Run``) and steps the algorithm's driver loop (``cluster.config.registry`` names it;
+``cluster.runtime.loops`` describes both) until ``train.total_steps``.
 
 Faults: worker actors are created with ``max_restarts=workers.max_restarts`` and
 ``max_task_retries=0`` (a silent retry would run on the fresh actor before it has weights); the pool
-re-synchronises a restarted worker (``cluster.pool``). The learner is not restartable: when it dies
+re-synchronises a restarted worker (``cluster.runtime.pool``). The learner is not restartable: when it dies
 the driver raises :class:`LearnerDiedError` whose message names the last checkpoint and the command
 that resumes from it. Ctrl-C (and SIGTERM, which ``ray job stop`` sends) writes a checkpoint and returns
 normally; losing more workers than allowed writes one and raises :class:`WorkersLostError`, and an env
 that refuses a curriculum level writes one and raises ``LevelRejectedError`` (exit code 2 in the CLI).
 
-Several nodes (``cluster.run``): the workers are spread over the nodes, the learner goes where its
+Several nodes (``cluster.runtime.run``): the workers are spread over the nodes, the learner goes where its
 resources are, and ``workers.json`` names the node of every actor. A lost worker node is a worker fault
 like any other (its workers come back on the nodes that have room); a lost learner node is a learner
 death. The batches of workers on other nodes are copied onto the learner's node as they arrive, so a node
@@ -37,12 +37,12 @@ from pathlib import Path
 
 import ray
 
-from cluster import registry
-from cluster.backend import RayBackend
+from cluster.config import registry
+from cluster.config.sections import ExperimentConfig
 from cluster.errors import LearnerDiedError, LevelRejectedError, WorkersLostError
-from cluster.run import Run
-from cluster.sections import ExperimentConfig
-from cluster.setup import prepare
+from cluster.runtime.backend import RayBackend
+from cluster.runtime.prepare import prepare
+from cluster.runtime.run import Run
 
 __all__ = ["LearnerDiedError", "WorkersLostError", "run_loop", "train"]
 
@@ -84,7 +84,7 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
     """Train ``cfg`` into ``run_dir`` (TensorBoard events, checkpoints/, videos/, workers.json).
 
     Args:
-        cfg: a validated :class:`cluster.sections.ExperimentConfig`.
+        cfg: a validated :class:`cluster.config.sections.ExperimentConfig`.
         run_dir: the run folder (created). Resuming into the same folder continues its curves.
         resume: a checkpoint file or a run folder (its newest checkpoint) to continue from: counters,
             networks, optimizers, normalizer, curriculum and exploration state are restored.
@@ -100,7 +100,7 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
     Raises:
         LearnerDiedError: the learner actor died (message names the checkpoint to resume from).
         WorkersLostError: a worker died more often than ``workers.max_restarts``.
-        cluster.checkpoint.CheckpointError: ``resume`` is missing, truncated or foreign.
+        cluster.outputs.checkpoint.CheckpointError: ``resume`` is missing, truncated or foreign.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

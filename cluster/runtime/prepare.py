@@ -2,7 +2,7 @@
 
 :func:`prepare` reads what a run needs and checks it, with no actor started: the resumed checkpoint
 (if any) and its counters, the env's spaces (and whether the exploration suits them), the transfer
-source, the actor specs. ``cluster.run.Run`` then starts the actors from it.
+source, the actor specs. ``cluster.runtime.run.Run`` then starts the actors from it.
 """
 
 from __future__ import annotations
@@ -14,11 +14,18 @@ from pathlib import Path
 import numpy as np
 
 from algos.transfer import is_residual_state
-from cluster import registry
-from cluster.build import LearnerSpec, WorkerSpec, check_spaces, env_spaces, learner_spec, worker_spec
-from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, set_aside_newer
-from cluster.sections import ExperimentConfig
-from cluster.transfer import TransferSource, prepare_transfer
+from cluster.config import registry
+from cluster.config.sections import ExperimentConfig
+from cluster.outputs.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, set_aside_newer
+from cluster.runtime.factory import (
+    LearnerSpec,
+    WorkerSpec,
+    check_spaces,
+    env_spaces,
+    learner_spec,
+    worker_spec,
+)
+from cluster.runtime.transfer import TransferSource, prepare_transfer
 
 __all__ = ["Counters", "RunSetup", "check_resumable", "prepare"]
 

@@ -1,8 +1,8 @@
 """The two driver loops, each a class whose ``step()`` does one unit of work (a test can drive it).
 
-Both work on a run (``cluster.run.Run``: the learner and worker pool, counters, curriculum, logging)
-and reach the actors only through it, so with ``cluster.backend.InlineBackend`` they run without Ray.
-Which loop an algorithm uses is said in ``cluster.registry``.
+Both work on a run (``cluster.runtime.run.Run``: the learner and worker pool, counters, curriculum, logging)
+and reach the actors only through it, so with ``cluster.runtime.backend.InlineBackend`` they run without Ray.
+Which loop an algorithm uses is said in ``cluster.config.registry``.
 
 :class:`SyncLoop`, for on-policy algorithms (every sample must come from the current weights); one
 ``step()`` is one iteration::
@@ -39,8 +39,8 @@ import math
 import time
 from typing import Any
 
-from cluster import tags
 from cluster.errors import ConfigError
+from cluster.outputs import tags
 
 __all__ = ["AsyncLoop", "SyncLoop"]
 

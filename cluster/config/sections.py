@@ -1,13 +1,13 @@
 """The sections of an experiment config: one frozen, documented dataclass per section.
 
 Each field is documented by the string literal right under it (CleanRL style): that text is what
-``docs/config.md`` shows (``cluster.reference`` reads it with :mod:`ast`). Values are checked in
+``docs/config.md`` shows (``cluster.config.reference`` reads it with :mod:`ast`). Values are checked in
 ``__post_init__`` with :mod:`algos.checks`; the messages start with the field name and the loader
-(``cluster.builder``) puts the section in front: ``workers.num_workers: 0 is outside [1, 1024]``.
+(``cluster.config.typed``) puts the section in front: ``workers.num_workers: 0 is outside [1, 1024]``.
 
 The sections owned by the algorithms (``algo`` and ``exploration``) are dataclasses of
 :mod:`algos.config`; which algorithm config goes with which ``algo.name`` is said in
-:mod:`cluster.registry`.
+:mod:`cluster.config.registry`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 
 from algos.checks import check_choice, check_range
 from algos.config import ExplorationConfig
-from cluster import registry
+from cluster.config import registry
 from curricula.config import (
     FixedConfig,
     LearningProgressConfig,
@@ -173,7 +173,7 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class CheckpointConfig:
-    """When checkpoints are written and how many are kept (see cluster/checkpoint.py)."""
+    """When checkpoints are written and how many are kept (see cluster/outputs/checkpoint.py)."""
 
     every: int = 10
     """Write a checkpoint every this many driver iterations (0: only at the end and on Ctrl-C)."""
@@ -281,8 +281,9 @@ class TransferConfig:
 
     checkpoint: str | None = None
     """Source of the pretrained weights: another run's folder (its newest ``checkpoints/ckpt_*.pt``) or a
-    checkpoint file written by ``cluster/checkpoint.py``, of the same algorithm and the same observation
-    and action sizes. Relative paths are relative to the working directory. ``null``: no transfer."""
+    checkpoint file written by ``cluster/outputs/checkpoint.py``, of the same algorithm and the same
+    observation and action sizes. Relative paths are relative to the working directory. ``null``: no
+    transfer."""
     freeze: tuple[str, ...] = ()
     """Layers whose parameters never change in this run, by name (prefix match). TRPO: ``pi.net.trunk``
     (all hidden layers of the policy), ``pi.net.trunk.0`` (its first Linear), ``pi.net.out``, ``pi.log_std``,

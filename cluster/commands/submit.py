@@ -10,11 +10,11 @@ runs ``climb train env:CLIMB_JOB_CONFIG``).
 
 Which program runs the entrypoint: on a real cluster the image must have this package installed
 (docker/Dockerfile installs it), so the entrypoint is the ``climb`` console script. For a cluster whose
-head runs on this very machine the job runs ``<this python> -m cluster.cli train ...`` instead, because
-the Ray processes started from a virtual environment do not necessarily have its ``bin/`` on their
-PATH. "On this machine" is decided from what the cluster reports about its head node (its hostname,
-node IP and session folder, see :func:`head_is_local`), not from the address: ``http://127.0.0.1:8265``
-may be a port-forward to a pod or a container. ``python=`` overrides either choice.
+head runs on this very machine the job runs ``<this python> -m cluster.commands.cli train ...`` instead,
+because the Ray processes started from a virtual environment do not necessarily have its ``bin/`` on their
+PATH. "On this machine" is decided from what the cluster reports about its head node (its hostname, node IP
+and session folder, see :func:`head_is_local`), not from the address: ``http://127.0.0.1:8265`` may be a
+port-forward to a pod or a container. ``python=`` overrides either choice.
 
 Where the run folder goes: ``--logdir`` when given. Without it, a job on a head on this machine writes
 under ``logging.logdir`` resolved here (``./runs`` of the folder ``climb submit`` runs in); a job on a
@@ -43,9 +43,9 @@ from ray.job_submission import JobSubmissionClient
 from ray.util import get_node_ip_address
 from ray.util.state import list_nodes
 
-from cluster.build import check_env
-from cluster.config import ENV_PREFIX, config_to_dict, load_config
+from cluster.config.loader import ENV_PREFIX, config_to_dict, load_config
 from cluster.errors import ConfigError
+from cluster.runtime.factory import check_env
 
 __all__ = [
     "DEFAULT_EXCLUDES",
@@ -83,7 +83,7 @@ def repo_root() -> Path | None:
     """The folder holding this project's pyproject.toml (the default working dir of a job), or None when
     the package is installed without its sources (then a job uploads nothing: the cluster's image has the
     package, and the config travels in the job's environment)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     return root if (root / "pyproject.toml").is_file() else None
 
 
@@ -187,8 +187,9 @@ def head_is_local(address: str, timeout: float = 20.0) -> bool | None:
 
 def train_entrypoint(config: str, overrides: Sequence[str] = (), logdir: str | None = None,
                      python: str | None = None) -> str:
-    """Shell command of the job: ``climb train CONFIG --set ...`` (or ``PYTHON -m cluster.cli train ...``)."""
-    program = ["climb"] if python is None else [python, "-m", "cluster.cli"]
+    """Shell command of the job: ``climb train CONFIG --set ...`` (or ``PYTHON -m cluster.commands.cli
+    train ...``)."""
+    program = ["climb"] if python is None else [python, "-m", "cluster.commands.cli"]
     args = [*program, "train", config]
     for item in overrides:
         args += ["--set", item]
@@ -303,7 +304,7 @@ def _program_and_logdir(address: str, configured_logdir: str, python: str | None
     if python is None:
         if local:
             python = sys.executable
-            echo(f"the cluster's head runs on this machine: the job runs {python} -m cluster.cli")
+            echo(f"the cluster's head runs on this machine: the job runs {python} -m cluster.commands.cli")
         elif local is None:
             echo("could not tell whether the cluster's head runs on this machine (it lists no head node); "
                  "the job runs `climb` from the head's PATH (pass --python to choose)")

@@ -1,7 +1,7 @@
 """Experiment configuration: one YAML file per experiment -> typed, frozen, documented dataclasses.
 
 A config file has up to ten top-level keys; every one is optional and falls back to the defaults
-documented on the section dataclasses (``cluster.sections``; the algorithms' own in ``algos.config``;
+documented on the section dataclasses (``cluster.config.sections``; the algorithms' own in ``algos.config``;
 all of them listed in docs/config.md)::
 
     name: ant_slope9_trpo          # free text, used in the run folder name
@@ -17,7 +17,7 @@ all of them listed in docs/config.md)::
 
 Every value is checked when the file is loaded, before any Ray actor starts: an unknown key, a wrong
 type or an out-of-range value raises :class:`ConfigError` naming the dotted field, the value and what
-is allowed, e.g. ``algo.max_kl: 0.0 is outside (0, 1]`` (types by ``cluster.builder``, values by the
+is allowed, e.g. ``algo.max_kl: 0.0 is outside (0, 1]`` (types by ``cluster.config.typed``, values by the
 dataclasses themselves). This module adds what involves more than one section: the algorithm's own
 rules (``algos.base.Algorithm.check_exploration``), its driver loop's (``check_config``) and the
 transfer layer names.
@@ -39,10 +39,10 @@ from typing import Any
 
 import yaml
 
-from cluster import registry, shipped
-from cluster.builder import build_dataclass, coerce, to_plain
+from cluster.config import registry, shipped
+from cluster.config.sections import AlgoSection, ExperimentConfig
+from cluster.config.typed import build_dataclass, coerce, to_plain
 from cluster.errors import ConfigError
-from cluster.sections import AlgoSection, ExperimentConfig
 
 __all__ = [
     "ConfigError",
@@ -197,7 +197,7 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> ExperimentCo
     """Read a YAML experiment file, apply ``--set`` overrides, build and validate the config.
 
     Args:
-        path: YAML file, the name of a shipped experiment (``default``; see :mod:`cluster.shipped`), or
+        path: YAML file, the name of a shipped experiment (``default``; see :mod:`cluster.config.shipped`), or
             ``env:NAME``: the YAML text in the environment variable NAME (what ``climb submit`` ships).
         overrides: ``"dotted.key=value"`` strings, applied in order after the file is read.
 

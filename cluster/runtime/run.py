@@ -1,9 +1,9 @@
 """One training run: the actors and the state the loops share.
 
-:class:`Run` starts the learner and the worker pool from a :class:`~cluster.setup.RunSetup` through a
-backend (``cluster.backend``), restores a resumed run's state or applies the transfer, and offers the
-loops (``cluster.loops``) what they share: counters, curriculum and its per-level statistics,
-TensorBoard, evaluations and videos in a background thread, checkpoints, and the progress bar.
+:class:`Run` starts the learner and the worker pool from a :class:`~cluster.runtime.prepare.RunSetup`
+through a backend (``cluster.runtime.backend``), restores a resumed run's state or applies the transfer, and
+offers the loops (``cluster.runtime.loops``) what they share: counters, curriculum and its per-level
+statistics, TensorBoard, evaluations and videos in a background thread, checkpoints, and the progress bar.
 
 Files in ``run_dir``: TensorBoard event files, ``checkpoints/``, ``videos/`` and ``workers.json``
 (pid, host and Ray node of the learner and of every worker incarnation: what an operator, or the fault
@@ -35,18 +35,18 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from cluster import tags
-from cluster.actors import Learner
-from cluster.background import BackgroundJobs
-from cluster.build import make_run_curriculum
-from cluster.checkpoint import save_checkpoint
-from cluster.config import config_differences, config_to_dict
+from cluster.config.loader import config_differences, config_to_dict
 from cluster.errors import LearnerDiedError, WorkersLostError
-from cluster.evaluate import eval_scalars, evaluate_levels, record_policy_video
-from cluster.perf import PerfRecorder
-from cluster.pool import WorkerPool
-from cluster.setup import Counters, RunSetup
-from cluster.tb import TBLogger
+from cluster.outputs import tags
+from cluster.outputs.checkpoint import save_checkpoint
+from cluster.outputs.tb import TBLogger
+from cluster.runtime.actors import Learner
+from cluster.runtime.background import BackgroundJobs
+from cluster.runtime.evaluate import eval_scalars, evaluate_levels, record_policy_video
+from cluster.runtime.factory import make_run_curriculum
+from cluster.runtime.perf import PerfRecorder
+from cluster.runtime.pool import WorkerPool
+from cluster.runtime.prepare import Counters, RunSetup
 from curricula.stats import LevelStats
 
 __all__ = ["Run", "check_nodes_hold_workers", "workers_that_fit"]
@@ -62,7 +62,7 @@ class Run:
 
     Args:
         setup: from :func:`prepare`.
-        backend: ``cluster.backend.RayBackend`` or ``InlineBackend``.
+        backend: ``cluster.runtime.backend.RayBackend`` or ``InlineBackend``.
         progress: show a tqdm progress bar (steps, steps/s, mean return, level).
     """
 

@@ -1,8 +1,8 @@
 """The config reference (docs/config.md), generated from the config dataclasses' field docstrings.
 
-Field docstrings (the string literal under each field, in ``cluster.sections`` and ``algos.config``)
-are not kept at runtime, so they are read with :mod:`ast`. ``python -m cluster.reference`` rewrites the
-part of docs/config.md between its two marker lines; ``python -m cluster.reference --check`` (and a
+Field docstrings (the string literal under each field, in ``cluster.config.sections`` and ``algos.config``)
+are not kept at runtime, so they are read with :mod:`ast`. ``python -m cluster.config.reference`` rewrites the
+part of docs/config.md between its two marker lines; ``python -m cluster.config.reference --check`` (and a
 test) fails when that part is stale.
 """
 
@@ -20,9 +20,8 @@ from typing import Any
 import yaml
 
 from algos import config as algos_config
-from cluster import registry
-from cluster.builder import field_default, to_plain
-from cluster.sections import (
+from cluster.config import registry
+from cluster.config.sections import (
     CheckpointConfig,
     CurriculumConfig,
     EnvConfig,
@@ -31,11 +30,12 @@ from cluster.sections import (
     TransferConfig,
     WorkersConfig,
 )
+from cluster.config.typed import field_default, to_plain
 
 __all__ = ["DOC", "field_docs", "main", "reference_markdown", "render_doc"]
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "config.md"
-BEGIN = "<!-- BEGIN GENERATED: python -m cluster.reference -->"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "config.md"
+BEGIN = "<!-- BEGIN GENERATED: python -m cluster.config.reference -->"
 END = "<!-- END GENERATED -->"
 
 
@@ -92,7 +92,8 @@ def reference_markdown() -> str:
     names = ", ".join(f"`{n}`" for n in registry.ALGORITHMS)
     parts = ["#### top level\n\n" + "\n".join(header + [
         "| `name` | `experiment` | Experiment name (run folder prefix and TensorBoard text). |",
-        f"| `algo.name` | `{registry.DEFAULT}` | The algorithm: one of {names} (cluster/registry.py). |",
+        f"| `algo.name` | `{registry.DEFAULT}` | The algorithm: one of {names} "
+        "(cluster/config/registry.py). |",
     ])]
     sections: list[tuple[str, type, str]] = [("env", EnvConfig, "env.")]
     sections += [(f"algo (name: {n})", e.config_class, "algo.") for n, e in registry.ALGORITHMS.items()]
@@ -121,14 +122,15 @@ def render_doc(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cluster.reference", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m cluster.config.reference",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="exit 1 when docs/config.md is stale")
     args = parser.parse_args(argv)
     text = DOC.read_text()
     fresh = render_doc(text)
     if args.check:
         if fresh != text:
-            print(f"{DOC} is stale: run python -m cluster.reference", file=sys.stderr)
+            print(f"{DOC} is stale: run python -m cluster.config.reference", file=sys.stderr)
             return 1
         return 0
     DOC.write_text(fresh)

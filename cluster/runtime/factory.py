@@ -26,9 +26,9 @@ from algos import seeding
 from algos.base import Algorithm, WorkerPolicy
 from algos.collector import whole_level
 from algos.exploration import make_exploration
-from cluster import registry
+from cluster.config import registry
+from cluster.config.sections import EnvConfig, ExperimentConfig
 from cluster.errors import ConfigError
-from cluster.sections import EnvConfig, ExperimentConfig
 from curricula.base import Curriculum
 from curricula.factory import make_curriculum
 
@@ -170,7 +170,7 @@ class WorkerSpec:
         env_kwargs: keyword arguments for ``gymnasium.make``.
         num_envs: K, the environments stepped in lock-step by one worker.
         base_seed: env k of worker i is seeded ``base_seed + i * K + k`` (see :func:`env_seed_base`).
-        algo: ``algo.name`` of the run (``cluster.registry``); its class builds the worker's policy.
+        algo: ``algo.name`` of the run (``cluster.config.registry``); its class builds the worker's policy.
         algo_config: the algorithm's config dataclass (only its network description is used here).
         exploration_config: ``algos.config.ExplorationConfig`` or None (no exploration).
         max_episode_steps: optional time limit passed to ``gymnasium.make``.
@@ -211,7 +211,7 @@ class LearnerSpec:
     """What the learner needs to build the algorithm.
 
     Attributes:
-        algo: ``algo.name`` (``cluster.registry``).
+        algo: ``algo.name`` (``cluster.config.registry``).
         algo_config: that algorithm's config dataclass.
         obs_dim, act_dim: flat observation / action sizes.
         action_low, action_high: action box bounds, tuples of length ``act_dim``.
@@ -222,7 +222,7 @@ class LearnerSpec:
             The driver instead sends the source state with ``Learner.load_pretrained`` (the learner may
             run on a node that cannot see the path).
         freeze, residual, load_critic, freeze_normalizer: the transfer of ``pretrained`` (see
-            ``cluster.sections.TransferConfig``; ``load_critic`` is its ``critic``).
+            ``cluster.config.sections.TransferConfig``; ``load_critic`` is its ``critic``).
     """
 
     algo: str
@@ -295,7 +295,7 @@ def resolve_device(requested: str) -> str:
 
 
 def make_algorithm(spec: LearnerSpec, device: str = "cpu") -> Algorithm:
-    """The algorithm of ``spec.algo`` (``cluster.registry``), built on ``device``."""
+    """The algorithm of ``spec.algo`` (``cluster.config.registry``), built on ``device``."""
     cls = registry.entry(spec.algo).algorithm_class
     low = np.asarray(spec.action_low, dtype=np.float32)
     high = np.asarray(spec.action_high, dtype=np.float32)

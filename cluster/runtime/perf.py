@@ -1,5 +1,5 @@
 """What a run records to explain its own speed afterwards: process CPU and memory, the host's load and CPU
-steal, and the per-iteration split of the driver's time (the ``perf/`` tags of :mod:`cluster.tags`).
+steal, and the per-iteration split of the driver's time (the ``perf/`` tags of :mod:`cluster.outputs.tags`).
 
 A long run that is slower than a short one can have slowed itself (memory growth, a costlier level, a
 slower evaluation) or been slowed by the machine (other work on the cores, a busy host taking CPU from
@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cluster import tags
+from cluster.outputs import tags
 
 __all__ = ["CpuShares", "HostSampler", "PerfRecorder", "process_usage", "rss_bytes"]
 
@@ -129,7 +129,8 @@ _HOST_TAGS = (("load1", tags.HOST_LOAD), ("busy", tags.HOST_BUSY), ("steal", tag
 
 @dataclass
 class PerfRecorder:
-    """The driver's per-iteration ``perf/`` scalars beyond steps/s: one per run (:class:`cluster.run.Run`)."""
+    """The driver's per-iteration ``perf/`` scalars beyond steps/s: one per run
+    (:class:`cluster.runtime.run.Run`)."""
 
     host: HostSampler = field(default_factory=HostSampler)
     cpu: CpuShares = field(default_factory=CpuShares)

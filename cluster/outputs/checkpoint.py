@@ -17,7 +17,8 @@ code. The state may therefore only hold dict, list, tuple, str, int, float, bool
 torch tensors. NumPy arrays are accepted when saving: they are stored as tensors in a small tagged
 dict and come back as NumPy arrays of the same dtype and shape; NumPy scalars become Python numbers.
 Anything else (a dataclass, a module, an RNG object) is refused at save time with the path of the
-offending entry: convert it first (``cluster.config.config_to_dict``, ``Generator.bit_generator.state``).
+offending entry: convert it first (``cluster.config.loader.config_to_dict``,
+``Generator.bit_generator.state``).
 
 A missing file, a truncated file, a file that is not a checkpoint of this project ("foreign"), or one
 from a newer format version raises :class:`CheckpointError` with a message that says which.

@@ -2,7 +2,7 @@
 
 :class:`WorkerPool` holds the *current* weight reference and levels, so that any worker that comes back
 from a restart can be brought up to date before its next sample. It reaches the actors through a
-backend (``cluster.backend``: Ray, or in-process), and is the only place that handles their faults:
+backend (``cluster.runtime.backend``: Ray, or in-process), and is the only place that handles their faults:
 
 * a sample that raised ``RayActorError`` (the worker died): wait until Ray has restarted it, hand it
   back its last checkpointed state and what it delivered since (``RolloutWorker.restore_after_restart``),
@@ -26,10 +26,10 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from cluster.actors import SAMPLE_NUM_RETURNS, RolloutWorker
-from cluster.backend import RayBackend
-from cluster.build import WorkerSpec
 from cluster.errors import LevelRejectedError, WorkersLostError
+from cluster.runtime.actors import SAMPLE_NUM_RETURNS, RolloutWorker
+from cluster.runtime.backend import RayBackend
+from cluster.runtime.factory import WorkerSpec
 
 __all__ = ["RECOVERY_LOG_EVERY_S", "WorkerPool"]
 
@@ -67,9 +67,9 @@ class WorkerPool:
 
     Args:
         spec: what every worker is built from (worker i adds its index).
-        num_workers, max_restarts, cpus_per_worker: see ``cluster.sections.WorkersConfig``.
+        num_workers, max_restarts, cpus_per_worker: see ``cluster.config.sections.WorkersConfig``.
         on_change: called with the pool whenever a worker's pid changes (the run writes workers.json).
-        backend: ``cluster.backend.RayBackend`` (default) or ``InlineBackend``.
+        backend: ``cluster.runtime.backend.RayBackend`` (default) or ``InlineBackend``.
         spread, resources: Ray's ``SPREAD`` strategy for the workers, and the custom resources each one
             requests (``workers.placement`` and ``workers.resources``).
         keep_batch: called with ``(batch_ref, node_id)`` of every accepted sample, ``node_id`` being its

@@ -61,7 +61,7 @@ LEARNER_UPDATE_SEC = "perf/learner_update_sec"
 ITERATION_SEC = "perf/iteration_sec"
 """Wall-clock seconds of the whole driver iteration."""
 
-# What explains the speed (cluster.perf): the parts of an iteration, CPU shares, the host, memory.
+# What explains the speed (cluster.runtime.perf): the parts of an iteration, CPU shares, the host, memory.
 COLLECT_SEC = "perf/collect_sec"
 """Wall seconds from sending the weights to the last accepted batch (on-policy loop)."""
 SAMPLE_SEC = "perf/sample_sec"
@@ -139,7 +139,7 @@ EVAL_STAT_TAGS: dict[str, str] = {
     "progress": EVAL_PROGRESS,
     "success": EVAL_SUCCESS_RATE,
 }
-"""Evaluation episode-stat key (cluster.evaluate.run_episodes) -> tag of its mean."""
+"""Evaluation episode-stat key (cluster.runtime.evaluate.run_episodes) -> tag of its mean."""
 EVAL_VIDEO_FRAME = "eval/video_frame"
 """A still frame of the latest evaluation video (the mp4 itself is written to run_dir/videos)."""
 EVAL_VIDEO_PATH = "eval/video_path"

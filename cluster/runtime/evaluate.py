@@ -3,7 +3,7 @@
 ``climb eval RUN_OR_CHECKPOINT --episodes 5 --course steep_slope --video out.mp4`` calls
 :func:`evaluate`, which
 
-1. loads the checkpoint safely (``cluster.checkpoint.load_checkpoint``: ``weights_only=True``),
+1. loads the checkpoint safely (``cluster.outputs.checkpoint.load_checkpoint``: ``weights_only=True``),
 2. rebuilds the experiment config stored in it and the algorithm, loads its state and takes the same
    policy weights a rollout worker would receive (``algo.policy_weights()``: actor + normalizer),
 3. runs ``episodes`` deterministic episodes (the policy mean / the deterministic actor, no exploration)
@@ -28,8 +28,11 @@ import numpy as np
 
 from algos import seeding
 from climb.courses import get_course
-from cluster import tags
-from cluster.build import (
+from cluster.config.loader import config_from_dict
+from cluster.outputs import tags
+from cluster.outputs.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+from cluster.outputs.video import write_mp4
+from cluster.runtime.factory import (
     env_spaces,
     learner_spec,
     make_algorithm,
@@ -37,9 +40,6 @@ from cluster.build import (
     make_run_curriculum,
     make_worker_policy,
 )
-from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
-from cluster.config import config_from_dict
-from cluster.video import write_mp4
 from curricula.base import level_names, level_value
 
 #: Frame size of the videos: small enough to render quickly with software EGL, big enough to watch.

@@ -27,10 +27,10 @@ import numpy as np
 matplotlib.use("Agg")  # headless
 import matplotlib.pyplot as plt  # noqa: E402
 
-from cluster import tags  # noqa: E402
-from cluster.checkpoint import latest_checkpoint  # noqa: E402
-from cluster.evaluate import course_options, evaluate, load_policy, run_episodes  # noqa: E402
-from cluster.tb import read_scalars  # noqa: E402
+from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.checkpoint import latest_checkpoint  # noqa: E402
+from cluster.outputs.tb import read_scalars  # noqa: E402
+from cluster.runtime.evaluate import course_options, evaluate, load_policy, run_episodes  # noqa: E402
 
 __all__ = ["DEFAULT_SLOPES", "PANELS", "bootstrap_mean", "interval_estimates", "level_grid", "plot_curves",
            "parse_seeds", "report", "runs_in", "variant_family"]

@@ -37,7 +37,7 @@ class AlgorithmEntry:
     Attributes:
         config_class: its config dataclass (the ``algo`` section's fields besides ``name``).
         algorithm: ``"module:Class"`` of the learner-side class (``algos.base.Algorithm``).
-        loop: ``"module:Class"`` of the driver loop that runs it (``cluster.loops``).
+        loop: ``"module:Class"`` of the driver loop that runs it (``cluster.runtime.loops``).
     """
 
     config_class: type
@@ -69,9 +69,9 @@ class AlgorithmEntry:
 
 
 ALGORITHMS: dict[str, AlgorithmEntry] = {
-    "trpo": AlgorithmEntry(TRPOConfig, "algos.trpo:TRPO", "cluster.loops:SyncLoop"),
-    "ddpg": AlgorithmEntry(DDPGConfig, "algos.ddpg:DDPG", "cluster.loops:AsyncLoop"),
-    "ppo": AlgorithmEntry(PPOConfig, "algos.ppo:PPO", "cluster.loops:SyncLoop"),
+    "trpo": AlgorithmEntry(TRPOConfig, "algos.trpo:TRPO", "cluster.runtime.loops:SyncLoop"),
+    "ddpg": AlgorithmEntry(DDPGConfig, "algos.ddpg:DDPG", "cluster.runtime.loops:AsyncLoop"),
+    "ppo": AlgorithmEntry(PPOConfig, "algos.ppo:PPO", "cluster.runtime.loops:SyncLoop"),
 }
 """Algorithm name (``algo.name`` in a config) -> its entry."""
 

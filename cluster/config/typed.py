@@ -1,6 +1,6 @@
 """The generic builder: a mapping (parsed YAML) + a dataclass type -> a checked dataclass instance.
 
-Every config section, ours (``cluster.sections``) and the algorithms' (``algos.config``), is built
+Every config section, ours (``cluster.config.sections``) and the algorithms' (``algos.config``), is built
 through :func:`build_dataclass`, so a field added to a dataclass is configurable without touching
 this module. It understands ``int``, ``float``, ``bool``, ``str``, ``Literal[...]``, ``tuple[X, ...]``,
 ``tuple[X, Y]``, ``list[X]``, ``dict[str, X]``, nested dataclasses and ``Optional`` / unions of those.

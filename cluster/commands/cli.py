@@ -1,4 +1,5 @@
-"""The ``climb`` command (console script ``climb = cluster.cli:main``; also ``python -m cluster.cli``).
+"""The ``climb`` command (console script ``climb = cluster.commands.cli:main``; also ``python -m
+cluster.commands.cli``).
 
 Subcommands::
 
@@ -13,7 +14,7 @@ Subcommands::
     climb --version
 
 CONFIG is a YAML file or the name of a shipped experiment (``climb train default``; see
-:mod:`cluster.shipped`).
+:mod:`cluster.config.shipped`).
 
 ``train`` runs in local single-node mode by default (an embedded Ray sized to the machine);
 ``--address auto`` (or the RAY_ADDRESS variable) joins a running cluster instead.
@@ -42,7 +43,8 @@ import yaml
 
 from climb.cli import check_output_file
 from climb.cli import register as register_env_commands
-from cluster import __version__, shipped
+from cluster import __version__
+from cluster.config import shipped
 from cluster.errors import (
     CheckpointError,
     ConfigError,
@@ -72,7 +74,7 @@ def resolve_run_dir(cfg: Any, resume: str | None) -> tuple[Path, Path | None]:
     continues in the folder of the checkpoint it resumes (so its TensorBoard curves continue); RUN may
     be a run folder (its newest checkpoint is used), its checkpoints/ folder, or a checkpoint file.
     """
-    from cluster.checkpoint import CHECKPOINT_DIR, latest_checkpoint
+    from cluster.outputs.checkpoint import CHECKPOINT_DIR, latest_checkpoint
 
     if resume is not None:
         path = Path(resume)
@@ -120,7 +122,7 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
 def _write_run_config(run_dir: Path, cfg: Any, where: str) -> None:
     """Create the run folder (a one-line error naming ``where`` when it cannot be written) and write its
     config.yaml, keeping an earlier part's config under ``config.until-<time>.yaml`` when it differs."""
-    from cluster.config import config_to_dict
+    from cluster.config.loader import config_to_dict
 
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -142,13 +144,13 @@ def _write_run_config(run_dir: Path, cfg: Any, where: str) -> None:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from cluster.config import load_config
+    from cluster.config.loader import load_config
 
     cfg = load_config(args.config, args.set)  # before torch, MuJoCo and Ray load: a typo costs no seconds
-    from cluster.build import check_env
-    from cluster.checkpoint import checkpoint_info
-    from cluster.driver import train
-    from cluster.transfer import prepare_transfer
+    from cluster.outputs.checkpoint import checkpoint_info
+    from cluster.runtime.driver import train
+    from cluster.runtime.factory import check_env
+    from cluster.runtime.transfer import prepare_transfer
 
     check_env(cfg)  # env kwargs, the curriculum's level, the action space: here rather than inside an actor
     if args.logdir is not None:
@@ -194,7 +196,7 @@ def continue_line(run_dir: Path, total_steps: int) -> str:
     of M); continue with: climb train RUN/config.yaml --resume RUN`` (or that nothing was saved)."""
     import json
 
-    from cluster.checkpoint import latest_checkpoint
+    from cluster.outputs.checkpoint import latest_checkpoint
 
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None:
@@ -214,7 +216,7 @@ def continue_line(run_dir: Path, total_steps: int) -> str:
 # ------------------------------------------------------------------------------------------------
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from cluster import evaluate as ev
+    from cluster.runtime import evaluate as ev
 
     if args.episodes < 1:
         raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")
@@ -262,7 +264,7 @@ def _print_summary(title: str, result: Any, first: Sequence[str] = ()) -> None:
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
-    from cluster.submit import submit_train, wait_for_job
+    from cluster.commands.submit import submit_train, wait_for_job
 
     job_id = submit_train(args.config, args.address, overrides=args.set, logdir=args.logdir,
                           python=args.python, echo=lambda note: print(f"climb: {note}", file=sys.stderr))
@@ -303,7 +305,7 @@ def _cmd_configs(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from cluster.report import DEFAULT_SLOPES, parse_seeds, report, runs_in
+    from cluster.outputs.report import DEFAULT_SLOPES, parse_seeds, report, runs_in
 
     if args.episodes < 1:
         raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")

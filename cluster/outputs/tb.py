@@ -1,7 +1,7 @@
 """TensorBoard output of a run: scalars, the config as text, evaluation videos.
 
 Event files go straight into the run folder, so ``tensorboard --logdir runs`` shows every run. The
-tag names come from :mod:`cluster.tags`; the x axis is the total env-step count.
+tag names come from :mod:`cluster.outputs.tags`; the x axis is the total env-step count.
 
 Videos: TensorBoard's own ``add_video`` needs moviepy, which we do not depend on. Instead
 :meth:`TBLogger.video` writes an mp4 a person can watch to ``run_dir/videos/`` (imageio + ffmpeg) and
@@ -24,8 +24,8 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams as hparams_summary
 
-from cluster import tags
-from cluster.video import check_frames, write_mp4
+from cluster.outputs import tags
+from cluster.outputs.video import check_frames, write_mp4
 
 __all__ = ["TBLogger", "episode_means", "read_scalars", "read_text"]
 
@@ -38,8 +38,8 @@ def episode_means(episode_stats: Iterable[Mapping[str, Any]]) -> dict[str, float
             "max_height": 0.8, "max_distance": 4.2, ...}``.
 
     Returns:
-        ``{tag: mean}`` for every key of :data:`cluster.tags.EPISODE_STAT_TAGS` present in at least one
-        episode (``success`` becomes the success rate); empty when no episode finished.
+        ``{tag: mean}`` for every key of :data:`cluster.outputs.tags.EPISODE_STAT_TAGS` present in at least
+        one episode (``success`` becomes the success rate); empty when no episode finished.
     """
     sums: dict[str, float] = {}
     counts: dict[str, int] = {}

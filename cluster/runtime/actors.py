@@ -1,17 +1,17 @@
 """Rollout workers and the learner: plain classes, plus thin ``ray.remote`` shells.
 
 The plain classes know nothing of Ray (they can be driven in one process, which is how the collection
-benchmark measures its baseline, how ``cluster.backend.InlineBackend`` runs them and how the tests exercise
-them without a cluster). The Ray shells (``cluster.backend.RayBackend.start_actor``, and
+benchmark measures its baseline, how ``cluster.runtime.backend.InlineBackend`` runs them and how the tests
+exercise them without a cluster). The Ray shells (``cluster.runtime.backend.RayBackend.start_actor``, and
 :func:`remote_worker_class` for tests and benchmarks that start a worker alone) add only placement and
-restart policy. Neither class knows which algorithm it serves: the learner talks to it
-through ``algos.base.Algorithm``, the worker builds its policy through ``cluster.build``.
+restart policy. Neither class knows which algorithm it serves: the learner talks to it through
+``algos.base.Algorithm``, the worker builds its policy through ``cluster.runtime.factory``.
 
-Constructor arguments are small frozen dataclasses (``cluster.build.WorkerSpec`` / ``LearnerSpec``):
-Ray restarts a dead actor by re-running its constructor with the same arguments, so nothing that changes
-during training (weights, levels, exploration state) may live in them. After a restart the driver sees a
-new :attr:`RolloutWorker.incarnation` in the next sample's metadata (or a ``RayActorError``) and re-sends
-the current weights and levels before using the worker again.
+Constructor arguments are small frozen dataclasses (``cluster.runtime.factory.WorkerSpec`` /
+``LearnerSpec``): Ray restarts a dead actor by re-running its constructor with the same arguments, so nothing
+that changes during training (weights, levels, exploration state) may live in them. After a restart the driver
+sees a new :attr:`RolloutWorker.incarnation` in the next sample's metadata (or a ``RayActorError``) and
+re-sends the current weights and levels before using the worker again.
 
 Data that travels per call (see ``algos.storage.TransitionBatch`` for the batch layout):
 
@@ -42,8 +42,9 @@ from algos import seeding
 from algos.collector import Collector, LevelRejected
 from algos.exploration import make_exploration
 from algos.storage import TransitionBatch
-from cluster import tags
-from cluster.build import (
+from cluster.errors import LevelRejectedError
+from cluster.outputs import tags
+from cluster.runtime.factory import (
     LearnerSpec,
     WorkerSpec,
     env_spaces,
@@ -51,8 +52,7 @@ from cluster.build import (
     make_worker_policy,
     resolve_device,
 )
-from cluster.errors import LevelRejectedError
-from cluster.perf import rss_bytes
+from cluster.runtime.perf import rss_bytes
 
 #: ``num_returns`` for :meth:`RolloutWorker.sample` when called through Ray: the batch and the small meta dict
 #: travel as separate objects, so the driver can read the meta without pulling the batch through itself and
@@ -164,7 +164,7 @@ class RolloutWorker:
             "episodes": [dict(_plain(e), env_id=first_env + int(e["env_index"])) for e in episodes],
             "unstable_resets": unstable_total - self._reported_unstable,
             "sample_time": time.perf_counter() - t0,
-            "cpu_time": time.process_time() - cpu0,  # the process's CPU (cluster.perf): sampling and Ray
+            "cpu_time": time.process_time() - cpu0,  # the process's CPU (cluster.runtime.perf): sampling, Ray
             "rss": rss_bytes(),
         }
         self._reported_unstable = unstable_total
@@ -277,8 +277,9 @@ class Learner:
 
         Ray fetches the arguments of an actor call when the call arrives, even while an earlier call still
         runs. The driver sends every accepted batch of a worker on another node here as soon as it arrives
-        (``cluster.pool.WorkerPool``), so that it is on this node before the update asks for it: the update
-        does not wait for the transfer, and the batch outlives its worker's node. Returns how many came.
+        (``cluster.runtime.pool.WorkerPool``), so that it is on this node before the update asks for it:
+        the update does not wait for the transfer, and the batch outlives its worker's node. Returns how many
+        came.
         """
         return len(batches)
 
@@ -288,8 +289,8 @@ class Learner:
 
         Args:
             source: a checkpoint path/run folder, or an already loaded algorithm state (what the driver
-                sends: ``cluster.transfer.TransferSource.algo_state``).
-            freeze, residual, load_critic, freeze_normalizer: see ``cluster.sections.TransferConfig``
+                sends: ``cluster.runtime.transfer.TransferSource.algo_state``).
+            freeze, residual, load_critic, freeze_normalizer: see ``cluster.config.sections.TransferConfig``
                 (``load_critic`` is its ``critic``).
 
         Returns the full names of the frozen parameters. Only before the first update.

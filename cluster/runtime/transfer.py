@@ -7,8 +7,8 @@ freeze its trunk, train a residual head on the course with potholes).
 Flow of a transferred run (``climb train`` with ``transfer.checkpoint`` set, not resuming):
 
 1. :func:`prepare_transfer` (the CLI before Ray starts, the driver again before any actor starts) reads
-   the source checkpoint with :func:`cluster.checkpoint.load_checkpoint` (``weights_only=True``), checks
-   the algorithm and the observation/action sizes against this run's env, and performs a *dry run*: it
+   the source checkpoint with :func:`cluster.outputs.checkpoint.load_checkpoint` (``weights_only=True``),
+   checks the algorithm and the observation/action sizes against this run's env, and performs a *dry run*: it
    builds this run's algorithm on the CPU and applies the transfer to it, so unknown layer names and
    hidden-size mismatches fail here, as a one-line :class:`~cluster.errors.ConfigError`.
 2. The driver sends the source's algorithm state (replay data dropped) to the Learner actor through
@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 
 from algos.policy import ACTOR_PREFIX
-from cluster import registry
-from cluster.build import env_spaces, learner_spec, make_algorithm
-from cluster.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+from cluster.config import registry
+from cluster.config.sections import ExperimentConfig
 from cluster.errors import ConfigError
-from cluster.sections import ExperimentConfig
+from cluster.outputs.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+from cluster.runtime.factory import env_spaces, learner_spec, make_algorithm
 
 __all__ = ["TransferSource", "prepare_transfer"]
 
@@ -148,7 +148,7 @@ def prepare_transfer(cfg: ExperimentConfig, spaces: tuple[int, int, np.ndarray, 
     """Read and fully validate ``cfg.transfer``; None when the config asks for no transfer.
 
     Args:
-        cfg: a :class:`cluster.sections.ExperimentConfig`.
+        cfg: a :class:`cluster.config.sections.ExperimentConfig`.
         spaces: ``(obs_dim, act_dim, action_low, action_high)`` of this run's env when already known
             (the driver has them); otherwise one env is built to read them.
 

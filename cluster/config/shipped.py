@@ -19,7 +19,7 @@ from cluster.errors import ConfigError
 
 __all__ = ["CONFIG_DIR", "describe", "names", "path_of", "resolve"]
 
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 """Folder of the shipped experiment files."""
 
 _SUFFIXES = (".yaml", ".yml")
