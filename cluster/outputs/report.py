@@ -116,10 +116,18 @@ def plot_curves(run_dirs: Sequence[Path], out: Path, title: str) -> Path:
 
 
 # -- the final policy -----------------------------------------------------------------------------
+#: The grid's terrain: the course's own (the presets' grooves rule at each slope, its friction), whatever
+#: ranges or rungs the run trained on: ``grooved-18`` at 36 degrees is then the ``grooved-36`` preset.
+PRESET_TERRAIN = {"groove_depth": None, "groove_width": None, "groove_spacing": None, "friction": None}
+
+
 def level_grid(checkpoint: str | Path, slopes: Sequence[float], episodes: int, seed: int = 0) -> dict:
-    """``{slope: climb eval's result}`` at each slope (the run's own course and grooves rule)."""
-    return {float(s): evaluate(checkpoint, episodes=episodes, seed=seed, level={"slope_deg": float(s)})
-            for s in slopes}
+    """``{slope: climb eval's result}`` at each slope, on the course's own terrain (:data:`PRESET_TERRAIN`,
+    for climb envs)."""
+    cfg, _, _ = load_policy(checkpoint)
+    terrain = PRESET_TERRAIN if cfg.env.id.startswith("climb/") else {}
+    return {float(s): evaluate(checkpoint, episodes=episodes, seed=seed,
+                               level={"slope_deg": float(s), **terrain}) for s in slopes}
 
 
 def variant_family(checkpoint: str | Path, angles: Sequence[float], seeds: Sequence[int], episodes: int,
