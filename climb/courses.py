@@ -188,8 +188,11 @@ class Course:
             parts += [f"{k}={v:g}" for k, v in cuts if v is not None]
         if not parts and friction is None:
             return self
-        return replace(self, segments=segs, friction=self.friction if friction is None else friction,
-                       name=f"{self.name}@{','.join(parts)}" if parts else self.name)
+        varied = replace(self, segments=segs, friction=self.friction if friction is None else friction,
+                         name=f"{self.name}@{','.join(parts)}" if parts else self.name)
+        if segs is self.segments:  # friction only: the same geometry, whatever the layout cache holds now
+            object.__setattr__(varied, "_layout", self._layout)
+        return varied
 
     def describe(self) -> dict[str, Any]:
         """Human-readable dimensions: dict with name, length, rise, width, friction, segments."""

@@ -47,7 +47,7 @@ def test_spec_validation_names_the_field():
     with pytest.raises(ValueError, match="num_envs"):
         WorkerSpec(env_id="Pendulum-v1", num_envs=0)
     with pytest.raises(ValueError, match="algo"):
-        WorkerSpec(env_id="Pendulum-v1", algo="ppo")
+        WorkerSpec(env_id="Pendulum-v1", algo="sac")
     with pytest.raises(ValueError, match="device"):
         LearnerSpec(algo="trpo", algo_config=TRPO_SMALL, obs_dim=3, act_dim=1, action_low=(-2.0,),
                     action_high=(2.0,), device="tpu")
