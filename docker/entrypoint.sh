@@ -61,12 +61,26 @@ if [ ! -w "${HOME:-/nonexistent}" ]; then
     mkdir -p "$HOME"
 fi
 
+# Fail closed: a token that is a placeholder, or a variable a tool did not expand (Debian's podman-compose
+# 1.0.3 passes "${RAY_AUTH_TOKEN:-}" through literally), is one anyone can guess. The token is never printed.
+check_token() {  # $1: the token, $2: where it came from
+    case "$1" in
+        *'$'*|*'{'*|*'}'*|*'<'*|*'>'*|*' '*|changeme|CHANGEME|token|TOKEN|secret|SECRET|placeholder|xxx*|XXX*)
+            die "Ray token authentication: the token in $2 is a placeholder or an unexpanded variable, not a" \
+                "secret; set RAY_AUTH_TOKEN to one, e.g. \$(python3 -c 'import secrets; print(secrets.token_hex(32))')," \
+                "and use podman-compose >= 1.1 or docker compose (both expand \${VAR:-})";;
+    esac
+    [ "${#1}" -ge 16 ] || die "Ray token authentication: the token in $2 has ${#1} characters; use at least" \
+        "16, e.g. \$(python3 -c 'import secrets; print(secrets.token_hex(32))')"
+}
+
 if [ "$is_ray_start" = 1 ] && [ "${RAY_AUTH_MODE:-token}" != disabled ]; then
     # compose passes "${RAY_AUTH_TOKEN:-}" as an empty value when the variable is not set
     [ -n "${RAY_AUTH_TOKEN:-}" ] || unset RAY_AUTH_TOKEN
     [ -n "${RAY_AUTH_TOKEN_PATH:-}" ] || unset RAY_AUTH_TOKEN_PATH
     token_file=${RAY_AUTH_TOKEN_PATH:-$HOME/.ray/auth_token}
     if [ -n "${RAY_AUTH_TOKEN:-}" ]; then
+        check_token "$RAY_AUTH_TOKEN" RAY_AUTH_TOKEN
         say "Ray token authentication: using RAY_AUTH_TOKEN from the environment"
     elif [ "$is_head" = 1 ]; then
         if [ ! -s "$token_file" ]; then
@@ -74,6 +88,7 @@ if [ "$is_ray_start" = 1 ] && [ "${RAY_AUTH_MODE:-token}" != disabled ]; then
             (umask 077 && python3 -c "import secrets; print(secrets.token_hex(32), end='')" > "$token_file")
             say "Ray token authentication: created a new token in $token_file"
         else
+            check_token "$(cat "$token_file")" "$token_file"
             say "Ray token authentication: using the token in $token_file"
         fi
         say "clients need it: run \`ray get-auth-token\` in this container (docker/podman exec <container>" \
@@ -85,6 +100,7 @@ if [ "$is_ray_start" = 1 ] && [ "${RAY_AUTH_MODE:-token}" != disabled ]; then
             "RAY_AUTH_TOKEN to the head's token (\`ray get-auth-token\` in the head container prints it)," \
             "mount the head's token file at $token_file, or start every node and client with" \
             "RAY_AUTH_MODE=disabled."
+        check_token "$(cat "$token_file")" "$token_file"
         say "Ray token authentication: using the token in $token_file"
     fi
 fi

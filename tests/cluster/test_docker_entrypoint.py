@@ -54,8 +54,8 @@ def test_a_head_without_a_token_creates_one_that_only_its_user_reads(tmp_path):
 
 
 def test_a_given_token_is_used_as_it_is_and_disabled_auth_makes_none(tmp_path):
-    done = _run(tmp_path, "ray", "start", "--head", RAY_AUTH_TOKEN="s3cret")
-    assert "token=s3cret" in done.stdout and not (tmp_path / "home" / ".ray").exists()
+    done = _run(tmp_path, "ray", "start", "--head", RAY_AUTH_TOKEN="s3cret-0123456789abcdef")
+    assert "token=s3cret-0123456789abcdef" in done.stdout and not (tmp_path / "home" / ".ray").exists()
     done = _run(tmp_path, "ray", "start", "--head", RAY_AUTH_MODE="disabled")
     assert done.returncode == 0 and not (tmp_path / "home" / ".ray").exists()
 
@@ -79,3 +79,16 @@ def test_a_run_folder_it_cannot_write_stops_training_with_the_fix(tmp_path):
     # commands that write no run folder are not stopped
     shown = _run(tmp_path, "ray", "--version", CLIMB_RUNS_DIR="/proc")
     assert shown.returncode == 0 and "fake-ray --version" in shown.stdout
+
+
+def test_a_placeholder_short_or_unexpanded_token_refuses_to_start(tmp_path):
+    """Fail closed: the token podman-compose 1.0.3 hands over unexpanded, a placeholder, a short one; on the
+    head and on a worker (from its token file too); the token itself is never printed."""
+    for token in ("${RAY_AUTH_TOKEN:-}", "changeme", "<your token>", "abc123"):
+        done = _run(tmp_path, "ray", "start", "--head", RAY_AUTH_TOKEN=token)
+        assert done.returncode == 78 and "fake-ray" not in done.stdout, token
+        assert "Ray token authentication: the token in RAY_AUTH_TOKEN" in done.stderr and token not in done.stderr
+    (tmp_path / "home" / ".ray").mkdir(exist_ok=True)
+    (tmp_path / "home" / ".ray" / "auth_token").write_text("${RAY_AUTH_TOKEN}")
+    done = _run(tmp_path, "ray", "start", "--address", "ray-head:6379", CLIMB_TOKEN_WAIT="1")
+    assert done.returncode == 78 and "placeholder or an unexpanded variable" in done.stderr
