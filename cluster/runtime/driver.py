@@ -75,6 +75,7 @@ def run_loop(run: Run) -> bool:
     if run.saved_iteration != run.counters.iteration:
         run.checkpoint()
     if not interrupted:
+        run.final_eval()
         run.poll_background(wait=True)  # the last evaluations and videos still belong to this run
     return interrupted
 

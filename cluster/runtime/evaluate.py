@@ -306,6 +306,15 @@ def eval_scalars(result: dict[str, Any], value_key: str) -> dict[str, float]:
     return out
 
 
+def climbed_levels(result: dict[str, Any], value_key: str) -> list[str]:
+    """Names (``curricula.base.level_names``) of the levels of :func:`evaluate_levels`' result whose episodes
+    reached the top in at least half of the cases, in the curriculum's order."""
+    levels = [level for level, _ in result["levels"]]
+    names = level_names(levels, value_key) if levels else []
+    return [name for (_, means), name in zip(result["levels"], names, strict=True)
+            if means.get("success", 0.0) >= 0.5]
+
+
 def record_policy_video(cfg, weights: dict, steps: int, seed: int, level: dict | None = None,
                         width: int = 320, height: int = 240) -> np.ndarray | None:
     """Frames (T, H, W, 3) of one deterministic rollout of ``weights``, for the driver's periodic videos."""

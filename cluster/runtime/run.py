@@ -42,7 +42,7 @@ from cluster.outputs.checkpoint import save_checkpoint
 from cluster.outputs.tb import TBLogger
 from cluster.runtime.actors import Learner
 from cluster.runtime.background import BackgroundJobs
-from cluster.runtime.evaluate import eval_scalars, evaluate_levels, record_policy_video
+from cluster.runtime.evaluate import climbed_levels, eval_scalars, evaluate_levels, record_policy_video
 from cluster.runtime.factory import make_run_curriculum
 from cluster.runtime.perf import PerfRecorder
 from cluster.runtime.pool import WorkerPool
@@ -98,6 +98,8 @@ class Run:
         self.saved_iteration = -1
         self.last_episode_means: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
+        #: (env step, names of the levels where the last evaluation reached the top in >= half the episodes)
+        self.last_climbed: tuple[int, list[str]] | None = None
         self.background = BackgroundJobs()
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self._t_start = time.perf_counter()
@@ -366,6 +368,14 @@ class Run:
                                   self.current_weights(), self.cfg.logging.eval_episodes,
                                   self.curriculum.eval_levels())
 
+    def final_eval(self) -> None:
+        """An evaluation of the final weights, unless the last periodic one was of them
+        (``logging.eval_every`` 0: none): what the run's last lines say it climbed."""
+        if self.cfg.logging.eval_every and self.counters.iteration % self.cfg.logging.eval_every:
+            self.background.start("evaluation", self.counters.total_steps, evaluate_levels, self.cfg,
+                                  self.current_weights(), self.cfg.logging.eval_episodes,
+                                  self.curriculum.eval_levels())
+
     def poll_background(self, wait: bool = False) -> None:
         """Write the finished evaluations and videos, oldest first (``wait``: wait for all of them)."""
         for kind, step, result, wall, cpu in self.background.finished(wait):
@@ -378,6 +388,7 @@ class Run:
                                  tags.EVAL_SEC: wall, tags.EVAL_CPU_SEC: cpu, tags.EVAL_CPU_SHARE: share},
                                 step)
                 self.last_eval = dict(result["mean"], step=step)
+                self.last_climbed = (step, climbed_levels(result, self.cfg.curriculum.value_key))
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
         if force or self._due(self.cfg.checkpoint.every):
@@ -420,6 +431,7 @@ class Run:
             "mean_return": self.last_episode_means.get(tags.EPISODIC_RETURN, float("nan")),
             "episode_means": dict(self.last_episode_means),
             "last_eval": dict(self.last_eval),
+            "eval_climbed": _climbed_text(self.last_climbed),
             "last_checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,
             "learner_device": self.learner_device,
             "transfer_from": str(self.transfer.path) if self.transfer is not None else None,
@@ -434,6 +446,16 @@ class Run:
         with contextlib.suppress(Exception):
             self.tb.close()
         self._stop_actors()
+
+
+def _climbed_text(climbed: tuple[int, list[str]] | None) -> str:
+    """``"0, 10, 20 (evaluation at env step N: the top in >= half the episodes)"``, or why there is
+    none."""
+    if climbed is None:
+        return "no evaluation (logging.eval_every 0)"
+    step, names = climbed
+    levels = ", ".join(names) or "no level"
+    return f"{levels} (evaluation at env step {step}: the top in >= half of its episodes)"
 
 
 def workers_that_fit(nodes: list[dict[str, float]], request: dict[str, float]) -> int:

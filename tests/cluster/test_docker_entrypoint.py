@@ -87,7 +87,8 @@ def test_a_placeholder_short_or_unexpanded_token_refuses_to_start(tmp_path):
     for token in ("${RAY_AUTH_TOKEN:-}", "changeme", "<your token>", "abc123"):
         done = _run(tmp_path, "ray", "start", "--head", RAY_AUTH_TOKEN=token)
         assert done.returncode == 78 and "fake-ray" not in done.stdout, token
-        assert "Ray token authentication: the token in RAY_AUTH_TOKEN" in done.stderr and token not in done.stderr
+        assert "Ray token authentication: the token in RAY_AUTH_TOKEN" in done.stderr
+        assert token not in done.stderr
     (tmp_path / "home" / ".ray").mkdir(exist_ok=True)
     (tmp_path / "home" / ".ray" / "auth_token").write_text("${RAY_AUTH_TOKEN}")
     done = _run(tmp_path, "ray", "start", "--address", "ray-head:6379", CLIMB_TOKEN_WAIT="1")

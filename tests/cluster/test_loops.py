@@ -220,3 +220,18 @@ def test_tensorboard_has_the_config_at_every_start_and_an_hparams_row(tmp_path):
     assert b"max_kl" in session and b"Pendulum-v1" in session and b"train.seed" in session
     experiment = next(v for k, v in plugin.items() if k.endswith("experiment"))
     assert tags.EVAL_MAX_LEVEL_CLIMBED.encode() in experiment
+
+
+def test_a_finished_run_evaluates_its_final_weights_and_says_what_it_climbed(tmp_path):
+    from cluster.runtime.driver import run_loop
+
+    raw = {**TRPO, "logging": {"eval_every": 3, "eval_episodes": 1}}  # 2 iterations: no periodic eval
+    run = start(raw, tmp_path)
+    try:
+        assert run.summary(False)["eval_climbed"] == "no evaluation (logging.eval_every 0)"
+        assert run_loop(run) is False
+        text = run.summary(False)["eval_climbed"]
+        assert text.endswith("(evaluation at env step 400: the top in >= half of its episodes)"), text
+        assert [s for s, _ in read_scalars(tmp_path)[tags.EVAL_RETURN]] == [400]
+    finally:
+        run.close()
