@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from ray.exceptions import AuthenticationError
 from ray.job_submission import JobSubmissionClient
 from ray.util import get_node_ip_address
 from ray.util.state import list_nodes
@@ -201,6 +202,12 @@ def train_entrypoint(config: str, overrides: Sequence[str] = (), logdir: str | N
 def _client(address: str):
     try:
         return JobSubmissionClient(address)
+    except AuthenticationError:  # a ConnectionError too: it must come first
+        raise ConnectionError(
+            f"--address {address}: the Ray job server refused this client's token: set RAY_AUTH_TOKEN to the "
+            "cluster's (`ray get-auth-token` on the head prints it; docker/: `... exec ray-head ray "
+            "get-auth-token`), or RAY_AUTH_MODE=disabled if the cluster runs without token authentication"
+        ) from None
     except Exception as err:  # ConnectionError, RuntimeError, ... depending on what is (not) listening
         raise ConnectionError(f"--address {address}: cannot reach the Ray job server ({err})") from None
 

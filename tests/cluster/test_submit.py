@@ -321,6 +321,17 @@ def test_job_runs_in_the_uploaded_working_dir_and_succeeds(head):
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
+def test_a_wrong_token_is_named_as_such_not_as_an_unreachable_server(head, tmp_path):
+    """In a process of its own: Ray's client keeps the first token it loads for the whole process."""
+    env = {**{k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"},
+           "RAY_AUTH_TOKEN": "not-the-clusters-token-0123456789"}
+    done = subprocess.run([sys.executable, "-m", "cluster.commands.cli", "submit", str(TINY), "--address",
+                           head.address, "--logdir", str(tmp_path), "--python", sys.executable],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "refused this client's token: set RAY_AUTH_TOKEN" in done.stderr and "Traceback" not in done.stderr
+
+
 def test_the_cluster_reports_its_head_on_this_machine(head):
     reported = cluster_head(head.address)
     assert reported is not None and reported["hostname"] == socket.gethostname()
