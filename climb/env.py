@@ -87,7 +87,6 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from numbers import Real
 from typing import Any
 
 import gymnasium
@@ -97,8 +96,13 @@ from gymnasium import spaces
 
 from climb.config import REWARD_MODES, EnvConfig, invalid_option
 from climb.courses import Course, get_course
-from climb.geometry import SLAB_THICKNESS
-from climb.segments import check_range, is_grooved
+from climb.levels import (
+    LEVEL_RANGES,
+    RESET_OPTION_KEYS,
+    check_level_option,
+    corners,
+    course_at_level,
+)
 from climb.terrain import CompiledCourse, compile_course, edit_terrain, terrain_signature
 
 __all__ = ["LEVEL_RANGES", "MODEL_SLOTS", "REWARD_MODES", "RESET_OPTION_KEYS", "SPAWN_CLEARANCE",
@@ -110,17 +114,6 @@ _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mj
 _SLOPED_KINDS = ("slope", "grooved-slope", "potholes")
 #: Torso height above the local surface at spawn (the Ant-v5 model's initial 0.75 m).
 SPAWN_CLEARANCE = 0.75
-RESET_OPTION_KEYS = ("course", "slope_deg", "friction", "groove_depth", "groove_width", "groove_spacing",
-                     "pothole_depth", "start_x")
-#: The continuous level options: (low, high, low end open, high end open) of each.
-LEVEL_RANGES: dict[str, tuple[float, float, bool, bool]] = {
-    "slope_deg": (-90.0, 90.0, True, True),
-    "friction": (0.0, 10.0, True, False),
-    "groove_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
-    "groove_width": (0.0, 2.0, True, False),
-    "groove_spacing": (0.0, 100.0, True, False),
-    "pothole_depth": (0.0, SLAB_THICKNESS - 0.05, True, False),
-}
 #: Models of this many terrain structures are kept per env (the current one included).
 MODEL_SLOTS = 4
 
@@ -131,65 +124,9 @@ except ImportError:  # pragma: no cover - NumPy < 2
         return np.interp(x, xp, fp, left=left, right=right)
 
 
-def _check_level_value(name: str, v: Any) -> float:
-    lo, hi, lo_open, hi_open = LEVEL_RANGES[name]
-    if isinstance(v, bool) or not isinstance(v, Real):
-        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        raise ValueError(f"{name}: {v!r} is not a number; allowed: {rng} or None")
-    return check_range(name, v, lo, hi, lo_open=lo_open, hi_open=hi_open)
-
-
-def _check_level_option(name: str, v: Any) -> float | tuple[float, float]:
-    """A level option's checked value: a number, or a range ``[low, high]`` (both ends in the option's
-    range, low <= high) that every reset draws a value from."""
-    if isinstance(v, (list, tuple)):
-        if len(v) != 2:
-            raise ValueError(f"{name}: {v!r} is neither a number nor a range [low, high]")
-        lo, hi = (_check_level_value(name, x) for x in v)
-        if lo > hi:
-            raise ValueError(f"{name}: the range {list(v)!r} has low > high")
-        return (lo, hi) if lo < hi else lo
-    return _check_level_value(name, v)
-
-
-def _corners(level: dict[str, Any]) -> list[dict[str, float | None]]:
-    """Every corner of a level's ranges (all of them at either end): what a draw can come closest to."""
-    out: list[dict[str, float | None]] = [{}]
-    for name, v in level.items():
-        ends = v if isinstance(v, tuple) else (v,)
-        out = [{**c, name: e} for c in out for e in ends]
-    return out
-
-
 def _check_start_x(x0: float, course: Course) -> None:
     if not -2.0 <= x0 < course.length:
         raise ValueError(f"start_x: {x0!r} is outside [-2, {course.length:.3f}) of course {course.name!r}")
-
-
-def _course_level(base: Course, level: dict[str, float | None]) -> Course:
-    """``base`` at ``level`` (the continuous options, each a checked value or None), or ValueError naming
-    the option and the course when the course has nothing that option could change."""
-    grooved = [s for s in base.segments if is_grooved(s)]
-    for name in ("groove_depth", "groove_width", "groove_spacing"):
-        if level[name] is not None and not grooved:
-            raise ValueError(f"{name}: course {base.name!r} has no grooved segment (a grooved slope, or "
-                             f"potholes with grooves); allowed: None")
-    if level["pothole_depth"] is not None and not any(s.kind == "potholes" for s in base.segments):
-        raise ValueError(f"pothole_depth: course {base.name!r} has no potholes; allowed: None")
-    spacing, width, slope = level["groove_spacing"], level["groove_width"], level["slope_deg"]
-    if spacing is not None or width is not None:  # the course has grooves (checked above)
-        at_slope = [s if slope is None else s.with_angle(slope) for s in grooved]
-        if spacing is not None:
-            widest = width if width is not None else max(s.groove_width for s in at_slope)
-            if spacing <= widest:
-                raise ValueError(f"groove_spacing: {spacing!r} is outside ({widest:g}, 100]: the grooves of "
-                                 f"course {base.name!r} are {widest:g} m wide")
-        else:
-            closest = min(s.groove_spacing for s in at_slope)
-            if width >= closest:
-                raise ValueError(f"groove_width: {width!r} is outside (0, {closest:g}): the grooves of "
-                                 f"course {base.name!r} are {closest:g} m apart")
-    return base.vary(**level)
 
 
 def reward_terms(cfg: EnvConfig, dx: float, dz: float, dt: float, action: np.ndarray,
@@ -248,13 +185,13 @@ class ClimbAntEnv(gymnasium.Env):
         self._base_course = self._own_course = get_course(course)
         self._level: dict[str, float | tuple[float, float] | None] = dict.fromkeys(LEVEL_RANGES)
         for name, v in (("slope_deg", slope_deg), ("friction", friction)):
-            self._level[name] = None if v is None else _check_level_option(name, v)
+            self._level[name] = None if v is None else check_level_option(name, v)
         self._variants: OrderedDict[tuple, Course] = OrderedDict()
         # models of other terrain structures seen before: signature -> (compiled copy, its data, its course)
         self._models: OrderedDict[tuple, tuple[CompiledCourse, mujoco.MjData, Course]] = OrderedDict()
         self._start_x = self.cfg.start_x
         self._renderer = None
-        for corner in _corners(self._level):
+        for corner in corners(self._level):
             self._course_variant(self._base_course, corner)  # every draw of a range fits the course
         self._load_course(self._course_variant(self._base_course, self._draw(self._level)))
 
@@ -274,7 +211,7 @@ class ClimbAntEnv(gymnasium.Env):
         key = (base, *level.values())
         c = self._variants.get(key)
         if c is None:
-            c = _course_level(base, level)
+            c = course_at_level(base, level)
             self._variants[key] = c
             if len(self._variants) > 64:  # a continuous curriculum rarely repeats a level
                 self._variants.popitem(last=False)
@@ -359,13 +296,13 @@ class ClimbAntEnv(gymnasium.Env):
         level = dict(self._level)
         for name in LEVEL_RANGES.keys() & options.keys():
             v = options[name]
-            level[name] = None if v is None else _check_level_option(name, v)
+            level[name] = None if v is None else check_level_option(name, v)
         start_x = self._start_x
         if "start_x" in options:
             start_x = options["start_x"]
             if start_x is not None and (isinstance(start_x, bool) or not isinstance(start_x, (int, float))):
                 raise ValueError(f"start_x={start_x!r} must be a number in [-2, course length) or None")
-        for corner in _corners(level):  # also checks kept values against a new course
+        for corner in corners(level):  # also checks kept values against a new course
             course = self._course_variant(base, corner)
             _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
         self._base_course, self._level, self._start_x = base, level, start_x
