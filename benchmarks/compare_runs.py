@@ -35,6 +35,7 @@ if str(ROOT) not in sys.path:
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.report import finish_figure  # noqa: E402
 
 
 def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:
@@ -208,15 +209,7 @@ def picture(runs: dict[str, dict], out: Path, title: str, by_arm: bool = False) 
                             label=None if legend in labelled else legend)
                     labelled.add(legend)
         ax.set_title(name, fontsize=10)
-        ax.grid(alpha=0.3)
-        if ax.lines:
-            ax.legend(fontsize=7)
-    for ax in axes[1]:
-        ax.set_xlabel("env steps (millions)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
+    finish_figure(fig, axes, title, Path(out), dpi=90)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,8 +32,8 @@ from cluster.outputs.checkpoint import latest_checkpoint  # noqa: E402
 from cluster.outputs.tb import read_scalars  # noqa: E402
 from cluster.runtime.evaluate import course_options, evaluate, load_policy, run_episodes  # noqa: E402
 
-__all__ = ["DEFAULT_SLOPES", "PANELS", "bootstrap_mean", "interval_estimates", "level_grid", "plot_curves",
-           "parse_seeds", "report", "runs_in", "variant_family"]
+__all__ = ["DEFAULT_SLOPES", "PANELS", "bootstrap_mean", "finish_figure", "interval_estimates", "level_grid",
+           "parse_seeds", "plot_curves", "report", "runs_in", "variant_family"]
 
 #: The headline ladder's slopes (degrees): the final policy's level grid.
 DEFAULT_SLOPES = (0.0, 10.0, 20.0, 25.0, 30.0, 33.0, 36.0, 40.0, 45.0)
@@ -102,15 +102,21 @@ def plot_curves(run_dirs: Sequence[Path], out: Path, title: str) -> Path:
                             linestyle=("-", "--", ":")[k], label=label, linewidth=1.2)
     for ax, (label, _) in zip(axes.flat, PANELS, strict=True):
         ax.set_ylabel(label)
+    return finish_figure(fig, axes, title, out)
+
+
+def finish_figure(fig, axes, title: str, out: Path, dpi: int = 100) -> Path:
+    """Grid, legends and the env-step x label of a 2 x 2 figure of curves; saved to ``out`` and closed."""
+    for ax in axes.flat:
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=7)
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("env steps (millions)")
     fig.suptitle(title)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
+    fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return out
 
