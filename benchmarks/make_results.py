@@ -20,6 +20,8 @@ ORDER = [
     ("end_to_end", "End-to-end training speed (ours vs Stable-Baselines3)"),
     ("speed", "Training speed against the ceiling of bare environments"),
     ("speed_value_mb512", "Training speed against the ceiling, value minibatch 512"),
+    ("climb_speed", "The headline climb against its env driven by its own policy"),
+    ("climb_speed_3levels", "The headline climb's speed at three levels (a first, too short ceiling)"),
     ("learner_step", "DDPG learner cost per gradient step (ours vs Stable-Baselines3)"),
     ("fisher_subsample", "TRPO: the step with a subsampled Fisher against the whole batch's"),
     ("value_fit", "TRPO: the value fit's cost and next-batch fit on real batches"),
