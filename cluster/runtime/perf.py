@@ -6,7 +6,8 @@ slower evaluation) or been slowed by the machine (other work on the cores, a bus
 the VM). The event files alone could not tell these apart; these readings can:
 
 * every actor reports its own process CPU seconds and resident memory with its results
-  (:func:`process_usage`: the workers in the sample's meta, the learner in its metrics);
+  (``time.process_time()`` and :func:`rss_bytes`: the workers in the sample's meta, the learner in its
+  metrics; :func:`process_usage` reads both at once);
 * the driver reads its host's ``/proc/loadavg`` and the delta of ``/proc/stat``'s first line
   (:class:`HostSampler`): the share of all CPUs busy, and the share the hypervisor stole;
 * the driver times the parts of an iteration (collection, the blocking learner step, the overlapped value
