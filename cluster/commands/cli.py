@@ -9,6 +9,8 @@ Subcommands::
                [--video out.mp4] [--video-frames N] [--seed S]
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
     climb report RUN_OR_SWEEP [--out DIR] [--episodes N] [--slopes ...] [--variants SEEDS] [--no-policy]
+    climb sweep CONFIG [--seeds S ...] [--grid KEY=V1,V2 ...] [--set KEY=VALUE ...] [--name NAME]
+                [--address ADDR] [--max-concurrent N] [--scheduler none|asha] [--metric M] [--resume SWEEP]
     climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
     climb --version
@@ -26,6 +28,9 @@ more workers than the cluster has CPUs). ``CLIMB_DEBUG=1`` shows the traceback i
 Each subcommand imports the modules it needs when it runs (the one place in the project that imports
 inside functions): ``climb --help`` and ``climb envs`` then start without loading torch and Ray,
 which take seconds.
+
+Long file: one handler and one parser per subcommand; they stay here because only this module may import
+inside functions (a handler in a module of its own would load torch, Ray or Ray Tune at ``climb --help``).
 """
 
 from __future__ import annotations
@@ -119,35 +124,12 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
     return dest, dest / resume.relative_to(run_dir)
 
 
-def _write_run_config(run_dir: Path, cfg: Any, where: str) -> None:
-    """Create the run folder (a one-line error naming ``where`` when it cannot be written) and write its
-    config.yaml, keeping an earlier part's config under ``config.until-<time>.yaml`` when it differs."""
-    from cluster.config.loader import config_to_dict
-
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        probe = run_dir / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise _UsageError(f"{where}: cannot write the run folder {run_dir}: {err.strerror or err}") from None
-    config_file, text = run_dir / "config.yaml", yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
-    if config_file.is_file() and config_file.read_text() != text:
-        # a resume with other settings: keep the config the earlier part of the run used
-        stamp = _dt.datetime.fromtimestamp(config_file.stat().st_mtime, _dt.UTC).strftime("%Y%m%d-%H%M%S")
-        kept, n = run_dir / f"config.until-{stamp}.yaml", 1
-        while kept.exists():
-            n += 1
-            kept = run_dir / f"config.until-{stamp}-{n}.yaml"
-        config_file.replace(kept)
-    config_file.write_text(text)
-
-
 def _cmd_train(args: argparse.Namespace) -> int:
     from cluster.config.loader import load_config
 
     cfg = load_config(args.config, args.set)  # before torch, MuJoCo and Ray load: a typo costs no seconds
     from cluster.outputs.checkpoint import checkpoint_info
+    from cluster.outputs.run_folder import write_run_config
     from cluster.runtime.driver import train
     from cluster.runtime.factory import check_env
     from cluster.runtime.transfer import prepare_transfer
@@ -170,8 +152,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if args.copy_to is not None:
         run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
-    _write_run_config(run_dir, cfg, "--copy-to" if args.copy_to else "--resume" if resume else
-                      "--logdir / logging.logdir")
+    try:
+        write_run_config(run_dir, cfg, "--copy-to" if args.copy_to else "--resume" if resume else
+                         "--logdir / logging.logdir")
+    except ValueError as err:
+        raise _UsageError(str(err)) from None
     print(f"climb: run folder {run_dir}" + (f" (resuming {resume})" if resume else ""), flush=True)
     try:
         result = train(cfg, run_dir, resume=resume, address=address, progress=not args.no_progress)
@@ -209,6 +194,68 @@ def continue_line(run_dir: Path, total_steps: int) -> str:
         at = ""
     config = run_dir / "config.yaml"
     return f"climb: saved {ckpt}{at}; continue with: climb train {config} --resume {run_dir}"
+
+
+# ------------------------------------------------------------------------------------------------
+# sweep
+# ------------------------------------------------------------------------------------------------
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from cluster.runtime import sweep as sw
+
+    if args.resume is not None:
+        if args.config is not None:
+            raise _UsageError("--resume SWEEP continues a sweep as it was planned; give no CONFIG with it")
+        sweep_dir = Path(args.resume)
+        if not (sweep_dir / "sweep.json").is_file():
+            raise _UsageError(f"--resume {sweep_dir}: not a sweep folder (no sweep.json)")
+        configs, trials = (), ()
+    else:
+        if args.config is None:
+            raise _UsageError("give the CONFIG to sweep (or --resume SWEEP)")
+        if args.max_concurrent < 0:
+            raise _UsageError(f"--max-concurrent: {args.max_concurrent} is outside [0, inf)")
+        from cluster.config.loader import load_config
+        from cluster.runtime.factory import check_env
+
+        try:
+            trials = sw.plan_trials(args.seeds, sw.parse_grid(args.grid))
+        except ValueError as err:
+            raise _UsageError(str(err)) from None
+        base = load_config(args.config, args.set)
+        logdir = Path(args.logdir or base.logging.logdir)
+        name = args.name or f"{base.name}-sweep-{_dt.datetime.now(_dt.UTC).strftime('%Y%m%d-%H%M%S')}"
+        sweep_dir = logdir / name
+        if sweep_dir.exists():
+            raise _UsageError(f"{sweep_dir}: already exists; continue it with climb sweep --resume "
+                              f"{sweep_dir}, or give another --name")
+        configs = sw.sweep_configs(args.config, args.set, trials, sweep_dir)
+        checked: list[Any] = []
+        for cfg in configs:  # env kwargs and levels, once per distinct env and curriculum
+            key = (cfg.env, cfg.curriculum)
+            if key not in checked:
+                check_env(cfg)
+                checked.append(key)
+        print(f"climb: sweep folder {sweep_dir}: {len(trials)} trials ({', '.join(t.name for t in trials)})",
+              flush=True)
+    address = args.address or os.environ.get("RAY_ADDRESS") or None
+    rows = sw.run_sweep(sweep_dir, configs, trials, address=address, resume=args.resume is not None,
+                        max_concurrent=args.max_concurrent, scheduler=args.scheduler, metric=args.metric,
+                        grace_steps=args.grace_steps, max_failures=args.max_failures)
+    for row in rows:
+        extra = f"  ({row['error']})" if row["error"] else ""
+        print(f"sweep: {row['name']:<24} {row['status']:<8} env_steps={row['env_steps']:.0f} "
+              f"level_mean={row['level_mean']:.3g} episode_return={row['episode_return']:.4g} "
+              f"eval_max_level_climbed={row['eval_max_level_climbed']:.3g}{extra}")
+    print(f"climb: report over the trials: climb report {sweep_dir}; curves: tensorboard --logdir "
+          f"{sweep_dir}")
+    if all(row["status"] == "finished" for row in rows):
+        return 0
+    if args.scheduler == "asha" and all(row["status"] in ("finished", "unfinished") for row in rows):
+        return 0  # the scheduler stopped the trials it did not finish
+    print(f"climb: continue with: climb sweep --resume {sweep_dir}", file=sys.stderr)
+    return 1
 
 
 # ------------------------------------------------------------------------------------------------
@@ -340,6 +387,37 @@ def _add_report_parser(sub) -> None:
     p.set_defaults(func=_cmd_report)
 
 
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="several runs of an experiment (seeds, a grid of overrides) as Ray Tune "
+                                     "trials, on one machine or a cluster (needs the [tune] extra)")
+    p.add_argument("config", nargs="?", default=None, help="experiment YAML or shipped name")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="train.seed of the trials (default 0)")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                   help="a config field and its values; the trials are every combination with the seeds "
+                        "(repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field of every trial (repeatable)")
+    p.add_argument("--name", default=None, help="sweep folder name (default: <config name>-sweep-<UTC time>)")
+    p.add_argument("--logdir", default=None, help="parent of the sweep folder (default: logging.logdir)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join ('auto' or HOST:PORT; default: RAY_ADDRESS, else embedded Ray)")
+    p.add_argument("--max-concurrent", type=int, default=0,
+                   help="at most this many trials at once (default 0: as many as the cluster holds)")
+    p.add_argument("--scheduler", default="none", choices=["none", "asha"],
+                   help="asha: stop trials that trail the others at the same env step (default none)")
+    p.add_argument("--metric", default="level_mean",
+                   choices=["level_mean", "episode_return", "eval_return", "eval_max_level_climbed"],
+                   help="what the scheduler maximises (default level_mean)")
+    p.add_argument("--grace-steps", type=int, default=0,
+                   help="asha: env steps every trial gets before it can be stopped (default: a tenth of "
+                        "the total)")
+    p.add_argument("--max-failures", type=int, default=2,
+                   help="retries of a failed trial, each from its newest checkpoint (default 2)")
+    p.add_argument("--resume", default=None, metavar="SWEEP",
+                   help="continue an interrupted sweep (its unfinished trials from their checkpoints)")
+    p.set_defaults(func=_cmd_sweep)
+
+
 def _add_eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a trained policy, optionally writing a video")
     p.add_argument("path", metavar="RUN_OR_CHECKPOINT",
@@ -384,6 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_eval_parser(sub)
     _add_report_parser(sub)
+    _add_sweep_parser(sub)
 
     p = sub.add_parser("submit", help="submit `climb train CONFIG` as a Ray job to a running cluster")
     p.add_argument("config", help="experiment YAML (anywhere: one outside the uploaded sources travels "

@@ -20,8 +20,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import ray
+from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
 
-__all__ = ["InlineBackend", "RayBackend"]
+__all__ = ["InlineBackend", "PlacementGroupBackend", "RayBackend"]
 
 
 class RayBackend:
@@ -43,11 +44,13 @@ class RayBackend:
         restart after its node is lost goes to any node with room), else Ray's default strategy.
         """
         options: dict[str, Any] = {"max_restarts": max_restarts, "max_task_retries": 0, "num_cpus": num_cpus,
-                                   "num_gpus": num_gpus,
-                                   "scheduling_strategy": "SPREAD" if spread else "DEFAULT"}
+                                   "num_gpus": num_gpus, "scheduling_strategy": self._strategy(spread)}
         if resources:
             options["resources"] = dict(resources)
         return self.ray.remote(cls).options(**options).remote(*args)
+
+    def _strategy(self, spread: bool) -> Any:
+        return "SPREAD" if spread else "DEFAULT"
 
     def get(self, ref: Any, timeout: float | None = None) -> Any:
         return self.ray.get(ref, timeout=timeout)
@@ -71,6 +74,39 @@ class RayBackend:
     def node_id(self) -> str | None:
         """The id of the node this process (the driver) runs on."""
         return self.ray.get_runtime_context().get_node_id()
+
+
+class PlacementGroupBackend(RayBackend):
+    """Ray, with every actor of the run in one placement group: what a run does as a Ray Tune trial
+    (``cluster.runtime.sweep``), whose resources Tune reserved as that group before the trial started.
+
+    ``bundles``: the group's bundles as the trial asked for them (``sweep.trial_bundles``: the learner's,
+    then one per worker). The i-th actor started gets bundle i: the run starts the learner first and then
+    the workers in order, and a restarted worker comes back in its own bundle. The run sees the bundles
+    as its whole cluster (one node), so its resource checks and the learner's CPU request hold inside it;
+    ``workers.placement`` became the group's strategy (``SPREAD`` or ``PACK``).
+    """
+
+    def __init__(self, placement_group: Any, bundles: Sequence[dict[str, float]]) -> None:
+        super().__init__()
+        self.placement_group, self.bundles = placement_group, [dict(b) for b in bundles]
+        self._started = 0
+
+    def _strategy(self, spread: bool) -> Any:
+        index = self._started if self._started < len(self.bundles) else -1
+        self._started += 1
+        return PlacementGroupSchedulingStrategy(self.placement_group, placement_group_bundle_index=index,
+                                                placement_group_capture_child_tasks=True)
+
+    def cluster_resources(self) -> dict[str, float]:
+        total: dict[str, float] = {}
+        for bundle in self.bundles:
+            for name, amount in bundle.items():
+                total[name] = total.get(name, 0.0) + float(amount)
+        return total
+
+    def node_resources(self) -> list[dict[str, float]]:
+        return [self.cluster_resources()]
 
 
 # -- in-process --------------------------------------------------------------------------------------

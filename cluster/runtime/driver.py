@@ -33,6 +33,7 @@ import math
 import os
 import signal
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import ray
@@ -44,14 +45,15 @@ from cluster.runtime.backend import RayBackend
 from cluster.runtime.prepare import prepare
 from cluster.runtime.run import Run
 
-__all__ = ["LearnerDiedError", "WorkersLostError", "run_loop", "train"]
+__all__ = ["LearnerDiedError", "WorkersLostError", "init_ray", "run_loop", "train"]
 
 log = logging.getLogger(__name__)
 
 
-def run_loop(run: Run) -> bool:
+def run_loop(run: Run, on_iteration: Callable[[Run], None] | None = None) -> bool:
     """Step the algorithm's driver loop until the run's total; returns whether Ctrl-C stopped it.
 
+    ``on_iteration(run)`` is called after every iteration (a sweep trial reports to Ray Tune there).
     Every stop writes a checkpoint of the iteration reached (unless the last one already holds it).
     """
     loop = registry.entry(run.cfg.algo.name).loop_class(run)
@@ -59,6 +61,8 @@ def run_loop(run: Run) -> bool:
     try:
         while not loop.done():
             loop.step()
+            if on_iteration is not None:
+                on_iteration(run)
         loop.finish()
     except KeyboardInterrupt:
         interrupted = True
@@ -81,7 +85,8 @@ def run_loop(run: Run) -> bool:
 
 
 def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, address: str | None = None,
-          progress: bool = True) -> dict:
+          progress: bool = True, backend: RayBackend | None = None,
+          on_iteration: Callable[[Run], None] | None = None) -> dict:
     """Train ``cfg`` into ``run_dir`` (TensorBoard events, checkpoints/, videos/, workers.json).
 
     Args:
@@ -93,6 +98,9 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
             ``$RAY_ADDRESS`` or, when unset, starts an embedded single-node Ray sized to this machine.
             An already initialised Ray (e.g. a test fixture) is reused and left running.
         progress: show a tqdm progress bar (steps, steps/s, mean return, level).
+        backend: how the actors start (default :class:`RayBackend`; a sweep trial passes a
+            :class:`~cluster.runtime.backend.PlacementGroupBackend`).
+        on_iteration: called with the :class:`Run` after every iteration.
 
     Returns:
         Summary dict: ``total_steps``, ``iterations``, ``episodes``, ``worker_restarts``,
@@ -105,13 +113,13 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    started_ray = _init_ray(cfg, address)
+    started_ray = init_ray(cfg, address)
     run = None
     restore_sigterm = _sigterm_as_interrupt()
     try:
         setup = prepare(cfg, run_dir, Path(resume) if resume is not None else None)
-        run = Run(setup, RayBackend(), progress)
-        interrupted = run_loop(run)
+        run = Run(setup, backend if backend is not None else RayBackend(), progress)
+        interrupted = run_loop(run, on_iteration)
         summary = run.summary(interrupted)
         if interrupted:
             print(f"Interrupted at env step {summary['total_steps']}; "
@@ -125,7 +133,7 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
             ray.shutdown()
 
 
-def _init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
+def init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
     """Connect to / start Ray; returns True when this call did it (and must shut it down)."""
     if ray.is_initialized():
         return False

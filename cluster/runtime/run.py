@@ -98,6 +98,7 @@ class Run:
         self.saved_iteration = -1
         self.last_episode_means: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
+        self.last_eval_max_level = float("nan")
         #: (env step, names of the levels where the last evaluation reached the top in >= half the episodes)
         self.last_climbed: tuple[int, list[str]] | None = None
         self.background = BackgroundJobs()
@@ -384,10 +385,11 @@ class Run:
                 if result is not None:
                     self.tb.video(result, step)
             else:
-                self.tb.scalars({**eval_scalars(result, self.cfg.curriculum.value_key),
-                                 tags.EVAL_SEC: wall, tags.EVAL_CPU_SEC: cpu, tags.EVAL_CPU_SHARE: share},
-                                step)
+                scalars = eval_scalars(result, self.cfg.curriculum.value_key)
+                self.tb.scalars({**scalars, tags.EVAL_SEC: wall, tags.EVAL_CPU_SEC: cpu,
+                                 tags.EVAL_CPU_SHARE: share}, step)
                 self.last_eval = dict(result["mean"], step=step)
+                self.last_eval_max_level = scalars.get(tags.EVAL_MAX_LEVEL_CLIMBED, float("nan"))
                 self.last_climbed = (step, climbed_levels(result, self.cfg.curriculum.value_key))
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
@@ -413,6 +415,18 @@ class Run:
         self.saved_iteration = self.counters.iteration
         self.tb.flush()
         return self.last_checkpoint
+
+    def progress_metrics(self) -> dict[str, float]:
+        """Where the run stands, in plain names (what a sweep trial reports to Ray Tune after every
+        iteration; NaN where nothing is known yet): ``env_steps``, ``iteration``, ``episode_return`` (mean
+        of the last 100 training episodes), ``level_mean`` (the curriculum's, over the envs),
+        ``eval_return`` and ``eval_max_level_climbed`` (of the last finished evaluation)."""
+        c, nan = self.counters, float("nan")
+        return {"env_steps": int(c.total_steps), "iteration": int(c.iteration),
+                "episode_return": float(np.mean(self.recent_returns)) if self.recent_returns else nan,
+                "level_mean": float(np.mean(self.curriculum.values())),
+                "eval_return": float(self.last_eval.get("return", nan)),
+                "eval_max_level_climbed": float(self.last_eval_max_level)}
 
     def summary(self, interrupted: bool) -> dict:
         c = self.counters

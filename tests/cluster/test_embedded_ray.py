@@ -22,11 +22,11 @@ REPO = Path(__file__).resolve().parents[2]
 PROBE = """
 import sys, ray
 from cluster.config.loader import load_config
-from cluster.runtime.driver import _init_ray
+from cluster.runtime.driver import init_ray
 if sys.argv[1] == "plain":
     ray.init()
 else:
-    _init_ray(load_config("default", ["workers.num_workers=1"]), None)
+    init_ray(load_config("default", ["workers.num_workers=1"]), None)
 print("GCS", ray.get_runtime_context().gcs_address, flush=True)
 ray.shutdown()
 """
