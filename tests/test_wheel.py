@@ -30,7 +30,7 @@ TINY_TRAIN = [
     "--set", "workers.num_workers=1", "--set", "workers.envs_per_worker=1",
     "--set", "env.max_episode_steps=50", "--set", "logging.eval_every=0",
     "--set", "algo.policy_net.hidden_sizes=[8]", "--set", "algo.value_net.hidden_sizes=[8]",
-    "--set", "algo.value_epochs=1", "--no-progress",
+    "--set", "algo.n_epochs=1", "--set", "algo.minibatch_size=64", "--no-progress",
 ]
 
 

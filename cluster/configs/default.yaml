@@ -1,37 +1,48 @@
 # The default climbing experiment (what `make train` / the README's `climb train configs/default.yaml` runs):
-# TRPO on one slope whose angle a `threshold` curriculum raises from 0 (flat) towards 45 degrees as the Ant
-# gets up it, rewarded for forward AND upward velocity (the thesis, sections 4.5-4.8).
+# PPO up a grooved slope whose angle a `terrain_levels` curriculum raises from flat to 25 degrees, every
+# episode on terrain drawn at random within its level (groove depth, width and spacing, friction), rewarded
+# for forward and upward velocity (the thesis, sections 4.5-4.8).
 #
-# The course is the 8 m slope of the slope presets between two flats; every episode starts 1 m before the
-# slope (start_x), so progress is made on the slope itself. The level goes up one step when the last 40
-# episodes at the current level got, on average, 20% of the way to the end of the course.
-# Sized for a laptop: 2 rollout workers x 4 envs (plus the learner), one TRPO update per 16384 steps.
-# See README "Results" for what this budget reaches here; the full experiment is
-#   climb train configs/default.yaml --set train.total_steps=10000000
-# (about 80 minutes per 10M steps at the ~2000 env steps/s the 4M run made on a 2-core Xeon VM; about twice
-# that on a 2-core EPYC VM at 1000-1500 steps/s). In TensorBoard: curriculum/level_mean,
-# curriculum/success_rate/*, charts/max_distance, eval/max_level_climbed.
-name: default_climb_trpo
+# It is the headline recipe (configs/ant_grooved_random_ppo.yaml: PPO climbed the curriculum twice as fast
+# as any TRPO run there) cut to a budget that finishes within about an hour on a 2-core machine: 6M steps and
+# the rungs up to 25 degrees, so the last hour's policy is trained on the slopes it is judged on.
+#   - the course: 3 m flat, an 8 m grooved slope, 2 m flat; every episode starts 1 m before the slope
+#     (start_x); an episode ends when the Ant makes less than 0.1 m of progress in 100 steps (stall_steps);
+#   - the curriculum: every env has its own level; it goes up a rung when its episodes there reach 50%
+#     (0 and 10 degrees) or 85% of the way to the top on average, down when they stay below 15%; a fifth of
+#     the resets replay a rung below the env's own, so the solved slopes stay in play;
+#   - PPO as rsl_rl / legged_gym update with it: 5 epochs of 4 minibatches of each 8192-step batch, the
+#     learning rate adapted to a KL of 0.01, clip 0.2, policy std 0.37 at the start;
+#   - 2 rollout workers x 4 envs plus the learner; an evaluation of every rung every 40 iterations
+#     (eval/max_level_climbed), and the final policy's at the end (the run's last lines say what it climbed).
+# What it reaches here: README "Results". The headline curriculum to 45 degrees: configs/ant_grooved_random_ppo.yaml.
+name: default_climb_ppo
 
 env:
-  id: climb/AntSlope-v0
+  id: climb/AntGroovedSlope-v0
   kwargs:
-    course: slope-9          # 3 m flat, 8 m slope, 2 m flat; the curriculum sets the slope's angle
+    course: grooved-18      # the curriculum sets the angle and draws the grooves and friction
     reward_mode: climb
+    stall_steps: 100
   max_episode_steps: 1000
 
 algo:
-  name: trpo
-  max_kl: 0.01
-  gamma: 0.99
-  gae_lambda: 0.95
+  name: ppo
+  init_log_std: -1.0
   policy_net: {hidden_sizes: [64, 64], activation: tanh}
   value_net: {hidden_sizes: [64, 64], activation: tanh}
-  value_epochs: 10
-  value_minibatch_size: 256
+  n_epochs: 5
+  minibatch_size: 2048
+  learning_rate: 0.0003
+  lr_schedule: adaptive
+  desired_kl: 0.01
+  clip_range: 0.2
+  vf_coef: 1.0
+  max_grad_norm: 1.0
+  ent_coef: 0.0
 
 exploration:
-  kind: none              # TRPO explores through its own Gaussian policy
+  kind: none              # PPO explores through its own Gaussian policy
 
 workers:
   num_workers: 2
@@ -41,34 +52,31 @@ workers:
   max_restarts: 3
 
 train:
-  total_steps: 4000000
-  steps_per_iteration: 16384   # one TRPO batch: 2048 steps per env
+  total_steps: 6000000
+  steps_per_iteration: 8192
   seed: 0
   device: cpu
 
 checkpoint:
-  every: 10
+  every: 40
   keep: 3
 
 logging:
   logdir: runs
-  video_every: 0          # e.g. 20 for an mp4 in runs/<run>/videos every 20 iterations (needs MUJOCO_GL=egl)
-  eval_every: 20          # deterministic evaluation at every level (eval/* curves) every 20 iterations
+  video_every: 0          # e.g. 40 for an mp4 in runs/<run>/videos every 40 iterations (needs MUJOCO_GL=egl)
+  eval_every: 40
   eval_episodes: 2
 
 curriculum:
-  kind: threshold
-  threshold:
+  kind: terrain_levels
+  terrain_levels:
     levels:
-      - {slope_deg: 0.0, start_x: 2.0}
-      - {slope_deg: 5.0, start_x: 2.0}
-      - {slope_deg: 10.0, start_x: 2.0}
-      - {slope_deg: 15.0, start_x: 2.0}
-      - {slope_deg: 20.0, start_x: 2.0}
-      - {slope_deg: 25.0, start_x: 2.0}
-      - {slope_deg: 30.0, start_x: 2.0}
-      - {slope_deg: 36.0, start_x: 2.0}
-      - {slope_deg: 45.0, start_x: 2.0}
-    statistic: progress
-    window: 40
-    promote: 0.2
+      - {slope_deg: 0.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 10.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 20.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 25.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+    #                 0    10   20    25 degrees
+    promote_progress: [0.5, 0.5, 0.85, 0.85]
+    demote_progress: 0.15
+    initial_levels: 2
+    replay_fraction: 0.2

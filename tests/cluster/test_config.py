@@ -140,14 +140,18 @@ def test_shipped_config_loads_and_round_trips(path):
 
 def test_default_config_is_the_climbing_experiment():
     cfg = load_config(REPO / "configs" / "default.yaml")
-    assert cfg.env.id.startswith("climb/") and cfg.algo.name == "trpo"
+    assert cfg.env.id == "climb/AntGroovedSlope-v0" and cfg.algo.name == "ppo"
     assert cfg.env.kwargs.get("reward_mode") == "climb"
     assert cfg.train.steps_per_iteration % cfg.num_envs == 0
     assert cfg.steps_per_env * cfg.num_envs == cfg.train.steps_per_iteration
-    # a curriculum that starts flat and raises the slope
-    assert cfg.curriculum.kind == "threshold"
-    slopes = [level["slope_deg"] for level in cfg.curriculum.params.levels]
-    assert slopes[0] == 0.0 and slopes == sorted(slopes) and slopes[-1] >= 36.0
+    # a curriculum that starts flat and raises the slope past 20 degrees, on terrain drawn within each level
+    assert cfg.curriculum.kind == "terrain_levels" and cfg.curriculum.params.replay_fraction > 0
+    levels = cfg.curriculum.params.levels
+    slopes = [level["slope_deg"] for level in levels]
+    assert slopes[0] == 0.0 and slopes == sorted(slopes) and slopes[-1] > 20.0
+    assert all(isinstance(level["groove_depth"], list) for level in levels)
+    # a budget of about an hour here (10M steps of this layout took 67 min)
+    assert cfg.train.total_steps <= 8_000_000
 
 
 def test_specific_values_of_the_shipped_configs():
@@ -473,10 +477,10 @@ def test_transfer_fields_are_validated_at_load_time(transfer, algo, fragment):
 
 def test_shipped_transfer_config_is_thesis_4_9():
     cfg = load_config(REPO / "configs" / "ant_potholes_transfer.yaml")
-    default = load_config(REPO / "configs" / "default.yaml")
+    source = load_config(REPO / "configs" / "ant_multislope_trpo.yaml")
     assert cfg.env.id == "climb/AntPotholes-v0" and cfg.algo.name == "trpo"
     assert cfg.transfer.freeze == ("pi.net.trunk",) and cfg.transfer.residual and cfg.transfer.critic
-    # the source run (configs/default.yaml, multi-slope) must have the same networks
-    assert cfg.algo.config.policy_net == default.algo.config.policy_net
-    assert cfg.algo.config.value_net == default.algo.config.value_net
+    # the source run (configs/ant_multislope_trpo.yaml, the comments' step 1) must have the same networks
+    assert cfg.algo.config.policy_net == source.algo.config.policy_net
+    assert cfg.algo.config.value_net == source.algo.config.value_net
     assert cfg.transfer.checkpoint == "runs/multi_slope_source"  # the run name its comments tell you to use

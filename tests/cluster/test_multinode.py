@@ -50,9 +50,9 @@ ITERATION, TOTAL = 768, 4 * 768
 
 
 def tiny_climb(*extra: str):
-    """configs/default.yaml (TRPO, AntSlope) shrunk; the curriculum is a schedule (levels by env step),
-    so its state depends on the step count alone."""
-    return load_config(REPO / "configs/default.yaml", [
+    """configs/ant_slope_threshold_trpo.yaml (TRPO, AntSlope) shrunk; the curriculum is a schedule (levels
+    by env step), so its state depends on the step count alone."""
+    return load_config(REPO / "configs/ant_slope_threshold_trpo.yaml", [
         f"train.total_steps={TOTAL}", f"train.steps_per_iteration={ITERATION}",
         "workers.num_workers=2", "workers.envs_per_worker=1", "workers.cpus_per_worker=1",
         "env.max_episode_steps=50", "logging.eval_every=0", "logging.video_every=0",

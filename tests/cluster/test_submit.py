@@ -314,9 +314,9 @@ def test_job_runs_in_the_uploaded_working_dir_and_succeeds(head):
     job_id = submit_entrypoint(head.address, shlex.join([sys.executable, "-c", CHECK_UPLOAD]))
     result = wait_for_job(head.address, job_id, timeout=120)
     assert result["status"] == "SUCCEEDED", result["logs"]
-    assert "UPLOAD-OK default_climb_trpo" in result["logs"]
+    assert "UPLOAD-OK default_climb_ppo" in result["logs"]
     # inside a job RAY_ADDRESS points at the cluster, which is how `climb train` joins it
-    assert "UPLOAD-OK default_climb_trpo None" not in result["logs"]
+    assert "UPLOAD-OK default_climb_ppo None" not in result["logs"]
 
 
 @pytest.mark.slow
