@@ -177,6 +177,9 @@ class CheckpointConfig:
 
     every: int = 10
     """Write a checkpoint every this many driver iterations (0: only at the end and on Ctrl-C)."""
+    every_minutes: float = 10.0
+    """Also write one at the end of the first iteration that ends this many minutes of wall time after the
+    last one (0: off): the most a lost learner, node or driver costs, whatever the iteration length."""
     keep: int = 3
     """Keep the newest this many checkpoints in run_dir/checkpoints; older ones are deleted."""
     save_replay_buffer: bool = False
@@ -185,6 +188,7 @@ class CheckpointConfig:
 
     def __post_init__(self) -> None:
         check_range("every", self.every, 0, None)
+        check_range("every_minutes", self.every_minutes, 0.0, None)
         check_range("keep", self.keep, 1, None)
 
 

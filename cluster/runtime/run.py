@@ -96,6 +96,7 @@ class Run:
                          self.cfg.train.total_steps), unit="step", dynamic_ncols=True,
                          smoothing=0.1) if progress else None
         self.saved_iteration = -1
+        self._saved_at = time.monotonic()  # checkpoint.every_minutes counts from the start
         self.last_episode_means: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.last_eval_max_level = float("nan")
@@ -393,7 +394,10 @@ class Run:
                 self.last_climbed = (step, climbed_levels(result, self.cfg.curriculum.value_key))
 
     def maybe_checkpoint(self, force: bool = False) -> Path | None:
-        if force or self._due(self.cfg.checkpoint.every):
+        """A checkpoint when ``checkpoint.every`` iterations or ``checkpoint.every_minutes`` have passed."""
+        minutes = self.cfg.checkpoint.every_minutes
+        overdue = bool(minutes) and time.monotonic() - self._saved_at >= 60.0 * minutes
+        if force or overdue or self._due(self.cfg.checkpoint.every):
             return self.checkpoint()
         return None
 
@@ -412,7 +416,7 @@ class Run:
         }
         self.last_checkpoint = save_checkpoint(self.run_dir, self.counters.iteration, state,
                                                keep=self.cfg.checkpoint.keep)
-        self.saved_iteration = self.counters.iteration
+        self.saved_iteration, self._saved_at = self.counters.iteration, time.monotonic()
         self.tb.flush()
         return self.last_checkpoint
 

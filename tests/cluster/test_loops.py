@@ -235,3 +235,35 @@ def test_a_finished_run_evaluates_its_final_weights_and_says_what_it_climbed(tmp
         assert [s for s, _ in read_scalars(tmp_path)[tags.EVAL_RETURN]] == [400]
     finally:
         run.close()
+
+
+def test_a_checkpoint_is_written_once_checkpoint_every_minutes_have_passed(tmp_path):
+    from cluster.outputs.checkpoint import list_checkpoints
+
+    raw = {**TRPO, "train": {"total_steps": 600, "steps_per_iteration": 200},
+           "checkpoint": {"every": 0, "every_minutes": 1.0}}
+    (tmp_path / "timed").mkdir()
+    (tmp_path / "off").mkdir()
+    run = start(raw, tmp_path / "timed")
+    try:
+        loop = SyncLoop(run)
+        loop.step()
+        run.after_iteration()
+        assert list_checkpoints(tmp_path / "timed") == []  # the first iteration ended within a minute
+        run._saved_at -= 61.0  # as if the iteration had taken a minute longer
+        loop.step()
+        run.after_iteration()
+        assert [p.name for p in list_checkpoints(tmp_path / "timed")] == ["ckpt_000002.pt"]
+        loop.step()
+        run.after_iteration()  # within a minute of that checkpoint: none
+        assert len(list_checkpoints(tmp_path / "timed")) == 1
+    finally:
+        run.close()
+    off = start({**raw, "checkpoint": {"every": 0, "every_minutes": 0}}, tmp_path / "off")
+    try:
+        off._saved_at -= 3600.0
+        SyncLoop(off).step()
+        off.after_iteration()
+        assert list_checkpoints(tmp_path / "off") == []
+    finally:
+        off.close()
