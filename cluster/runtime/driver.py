@@ -139,6 +139,8 @@ def init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
         return False
     address = address or os.environ.get("RAY_ADDRESS") or None
     if address:
+        if address == "auto":
+            check_one_cluster()
         ray.init(address=address, log_to_driver=True)
     else:
         need = cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
@@ -147,6 +149,24 @@ def init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
         ray.init(address="local", num_cpus=int(max(os.cpu_count() or 1, math.ceil(need))),
                  include_dashboard=False, log_to_driver=True)
     return True
+
+
+def check_one_cluster() -> None:
+    """Raise ``ValueError`` when ``--address auto`` would have to guess: several Ray instances run on this
+    machine (``ray start`` heads, and the embedded Ray of other runs), and Ray would join the newest with
+    only a warning. The message lists them; ``--address HOST:PORT`` names one."""
+    try:
+        services = ray._private.services
+        services._cached_find_gcs_addresses.cache_clear()  # what runs now, not at an earlier call
+        found = sorted(services.find_gcs_addresses())
+    except Exception:  # noqa: BLE001 - a private Ray helper (it greps ps): without it, Ray's own rule
+        return
+    if len(found) > 1:
+        raise ValueError(
+            f"--address auto: {len(found)} Ray instances run on this machine ({', '.join(found)}: "
+            "`ray start` heads and the embedded Ray of other runs); name the cluster to join with "
+            "--address HOST:PORT (or RAY_ADDRESS)"
+        )
 
 
 def _sigterm_as_interrupt():

@@ -63,3 +63,34 @@ def test_local_mode_does_not_join_a_ray_started_on_the_machine():
         assert _gcs_of_a_new_driver("climb", system_tmp) != current
     finally:
         head.stop()
+
+
+EMBEDDED = "import ray, time; ray.init(address='local', num_cpus=1); print('UP', flush=True); time.sleep(300)"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_address_auto_refuses_to_guess_between_two_ray_instances(tmp_path):
+    head = LocalHead(num_cpus=1)
+    other = None
+    try:
+        head.wait_ready()
+        env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+        other = subprocess.Popen([sys.executable, "-c", EMBEDDED], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True)
+        assert other.stdout.readline().strip() == "UP"
+        cfg = tmp_path / "tiny.yaml"
+        cfg.write_text("env: {id: Pendulum-v1}\nalgo: {name: trpo}\ntrain: {total_steps: 256, steps_per_iteration: 128}\n"
+                       "workers: {num_workers: 1, envs_per_worker: 1}\n")
+        cmd = [sys.executable, "-m", "cluster.commands.cli", "train", str(cfg), "--address", "auto",
+               "--logdir", str(tmp_path / "runs"), "--no-progress"]
+        done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2, done.stderr[-3000:]
+        line = done.stderr.strip().splitlines()[-1]
+        assert line.startswith("climb: error: --address auto: ")
+        assert "Ray instances run on this machine" in line
+        assert ":" + head.gcs_address.rsplit(":", 1)[1] in line and "--address HOST:PORT" in line
+    finally:
+        if other is not None:
+            other.kill()
+        head.stop()

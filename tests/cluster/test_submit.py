@@ -238,6 +238,7 @@ class LocalHead:
         self.temp_dir = Path(tempfile.mkdtemp(prefix="rayh", dir="/tmp"))
         ports = _free_ports(9)
         self.address = f"http://127.0.0.1:{ports[1]}"
+        self.gcs_address = f"127.0.0.1:{ports[0]}"
         ray_bin = Path(sys.executable).with_name("ray")
         cmd = [
             str(ray_bin), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
