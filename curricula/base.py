@@ -84,9 +84,10 @@ class Curriculum(abc.ABC):
     #: Width of the bins that the per-level statistics (``curricula.stats``) group level values into;
     #: 0 for curricula whose levels are a short list of exact values.
     value_bin = 0.0
-    #: Whether the state holds something per env (then it loads only into as many envs); a kind whose
-    #: level is the same for every env can be resumed with another env count.
-    per_env_state = False
+    #: The keys of the state that hold one entry per env, in env order. A state saved for another env count
+    #: (a resume on a smaller or larger cluster) loads with env j taking saved env ``j mod N``'s entries;
+    #: a kind whose level is the same for every env has none.
+    per_env_keys: tuple[str, ...] = ()
 
     def __init__(self, num_envs: int, value_key: str = "slope_deg") -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
@@ -138,10 +139,22 @@ class Curriculum(abc.ABC):
         if not isinstance(state, dict) or state.get("kind") != self.kind:
             raise ValueError(f"state: {state!r:.80} is not a {type(self).__name__} state dict "
                              f"(kind must be {self.kind!r})")
-        if self.per_env_state and state.get("num_envs", self.num_envs) != self.num_envs:
-            raise ValueError(f"state: saved for {state['num_envs']} envs, this curriculum has "
-                             f"{self.num_envs}")
-        return copy.deepcopy(state)
+        state = copy.deepcopy(state)
+        saved = state.get("num_envs", self.num_envs)
+        if self.per_env_keys and saved != self.num_envs:
+            for key in self.per_env_keys:
+                if state.get(key) is not None:
+                    state[key] = _refit(state[key], key, saved, self.num_envs)
+            state["num_envs"] = self.num_envs
+        return state
+
+
+def _refit(entries: Any, key: str, saved: int, num_envs: int) -> list:
+    """Per-env ``entries`` saved for ``saved`` envs, for ``num_envs``: env j takes entry j mod saved."""
+    if not isinstance(entries, list) or len(entries) != saved:
+        held = len(entries) if isinstance(entries, list) else "no"
+        raise ValueError(f"state: {key!r} holds {held} entries for the {saved} envs it was saved for")
+    return [entries[j % saved] for j in range(num_envs)]
 
 
 def check_env_index(env_id: Any, num_envs: int) -> int:

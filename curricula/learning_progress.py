@@ -54,7 +54,7 @@ class LearningProgressCurriculum(Curriculum):
     """
 
     kind = "learning_progress"
-    per_env_state = True
+    per_env_keys = ("current",)
 
     def __init__(self, config: LearningProgressConfig, num_envs: int, value_key: str = "slope_deg",
                  seed: int = 0) -> None:

@@ -45,7 +45,7 @@ class TerrainLevelsCurriculum(Curriculum):
     """
 
     kind = "terrain_levels"
-    per_env_state = True
+    per_env_keys = ("indices", "replay")
 
     def __init__(self, config: TerrainLevelsConfig, num_envs: int, value_key: str = "slope_deg",
                  seed: int = 0) -> None:

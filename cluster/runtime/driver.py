@@ -42,6 +42,7 @@ from cluster.config import registry
 from cluster.config.sections import ExperimentConfig
 from cluster.errors import LearnerDiedError, LevelRejectedError, WorkersLostError
 from cluster.runtime.backend import RayBackend
+from cluster.runtime.placement import workers_for_resume
 from cluster.runtime.prepare import prepare
 from cluster.runtime.run import Run
 
@@ -117,8 +118,11 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
     run = None
     restore_sigterm = _sigterm_as_interrupt()
     try:
+        backend = backend if backend is not None else RayBackend()
+        if resume is not None:
+            cfg = workers_for_resume(cfg, backend.node_resources())
         setup = prepare(cfg, run_dir, Path(resume) if resume is not None else None)
-        run = Run(setup, backend if backend is not None else RayBackend(), progress)
+        run = Run(setup, backend, progress)
         interrupted = run_loop(run, on_iteration)
         summary = run.summary(interrupted)
         if interrupted:

@@ -45,11 +45,12 @@ from cluster.runtime.background import BackgroundJobs
 from cluster.runtime.evaluate import climbed_levels, eval_scalars, evaluate_levels, record_policy_video
 from cluster.runtime.factory import make_run_curriculum
 from cluster.runtime.perf import PerfRecorder
+from cluster.runtime.placement import check_nodes_hold_workers
 from cluster.runtime.pool import WorkerPool
 from cluster.runtime.prepare import Counters, RunSetup
 from curricula.stats import LevelStats
 
-__all__ = ["Run", "check_nodes_hold_workers", "workers_that_fit"]
+__all__ = ["Run"]
 
 log = logging.getLogger(__name__)
 
@@ -474,30 +475,3 @@ def _climbed_text(climbed: tuple[int, list[str]] | None) -> str:
     step, names = climbed
     levels = ", ".join(names) or "no level"
     return f"{levels} (evaluation at env step {step}: the top in >= half of its episodes)"
-
-
-def workers_that_fit(nodes: list[dict[str, float]], request: dict[str, float]) -> int:
-    """How many actors that each need ``request`` (``{"CPU": 1.0, "rollout": 1.0}``) the nodes hold in all,
-    with ``nodes`` the total resources of each node (an actor lives on one node)."""
-    fit = 0
-    for node in nodes:
-        fit += min(int(float(node.get(name, 0.0)) / amount + 1e-9) for name, amount in request.items())
-    return fit
-
-
-def check_nodes_hold_workers(nodes: list[dict[str, float]], num_workers: int,
-                             request: dict[str, float]) -> None:
-    """Raise ``ValueError`` unless the nodes hold ``num_workers`` actors that each need ``request``.
-
-    Ray never places an actor that fits no node: without this check such a run would wait forever.
-    """
-    fit = workers_that_fit(nodes, request)
-    if fit >= num_workers:
-        return
-    asked = ", ".join(f"{k}: {v:g}" for k, v in request.items())
-    have = "; ".join(", ".join(f"{k}: {float(n.get(k, 0.0)):g}" for k in request) for n in nodes)
-    raise ValueError(
-        f"workers.num_workers: {num_workers} workers that each need {{{asked}}} (workers.cpus_per_worker, "
-        f"workers.resources), but the Ray cluster's {len(nodes)} node(s) hold only {fit} of them (per node: "
-        f"{have or 'no node'}); lower the request or add nodes"
-    )

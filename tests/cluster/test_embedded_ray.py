@@ -80,7 +80,8 @@ def test_address_auto_refuses_to_guess_between_two_ray_instances(tmp_path):
                                  stderr=subprocess.DEVNULL, text=True)
         assert other.stdout.readline().strip() == "UP"
         cfg = tmp_path / "tiny.yaml"
-        cfg.write_text("env: {id: Pendulum-v1}\nalgo: {name: trpo}\ntrain: {total_steps: 256, steps_per_iteration: 128}\n"
+        cfg.write_text("env: {id: Pendulum-v1}\nalgo: {name: trpo}\n"
+                       "train: {total_steps: 256, steps_per_iteration: 128}\n"
                        "workers: {num_workers: 1, envs_per_worker: 1}\n")
         cmd = [sys.executable, "-m", "cluster.commands.cli", "train", str(cfg), "--address", "auto",
                "--logdir", str(tmp_path / "runs"), "--no-progress"]

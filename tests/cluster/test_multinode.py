@@ -40,8 +40,9 @@ from cluster.outputs.checkpoint import checkpoint_path, list_checkpoints, load_c
 from cluster.outputs.tb import read_scalars  # noqa: E402
 from cluster.runtime.backend import InlineBackend, RayBackend  # noqa: E402
 from cluster.runtime.driver import LearnerDiedError, train  # noqa: E402
+from cluster.runtime.placement import check_nodes_hold_workers, workers_that_fit  # noqa: E402
 from cluster.runtime.prepare import prepare  # noqa: E402
-from cluster.runtime.run import Run, check_nodes_hold_workers, workers_that_fit  # noqa: E402
+from cluster.runtime.run import Run  # noqa: E402
 from tests.cluster.test_faults import TrainThread, wait_for, workers_file  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]

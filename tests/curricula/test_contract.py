@@ -50,11 +50,20 @@ def test_values_read_the_value_key_given(kind):
 
 
 @pytest.mark.parametrize("kind", PER_ENV)
-def test_a_per_env_state_loads_only_into_as_many_envs(kind):
-    state = _make(kind, num_envs=4).state_dict()
+def test_a_per_env_state_loads_into_another_env_count_env_by_env(kind):
+    """A resume on a smaller (or larger) cluster: env j continues saved env j mod N."""
+    saved = _make(kind, num_envs=4)
+    _play(saved)
+    state = saved.state_dict()
     assert state["num_envs"] == 4
-    with pytest.raises(ValueError, match=r"^state: saved for 4 envs, this curriculum has 3$"):
-        _make(kind, num_envs=3).load_state_dict(state)
+    for n in (3, 6):
+        cur = _make(kind, num_envs=n)
+        cur.load_state_dict(state)
+        assert cur.levels() == [saved.levels()[j % 4] for j in range(n)]
+        assert cur.state_dict()["num_envs"] == n
+    broken = {**state, saved.per_env_keys[0]: state[saved.per_env_keys[0]][:2]}
+    with pytest.raises(ValueError, match="entries for the 4 envs it was saved for"):
+        _make(kind, num_envs=3).load_state_dict(broken)
 
 
 def _spoil(value):

@@ -139,4 +139,4 @@ def test_a_level_for_every_env_resumes_with_another_env_count():
     big = fixed({}, num_envs=8)
     big.load_state_dict(small.state_dict())
     assert big.levels() == [{"slope_deg": 9.0}] * 8
-    assert not FixedLevel.per_env_state
+    assert not FixedLevel.per_env_keys
