@@ -23,7 +23,7 @@
 #                                   what this host trusts (e.g. a TLS-inspecting proxy); empty: not mounted
 #   SMOKE_DIR=/var/tmp/climb-smoke  work folder: the run volume, a vfs storage.conf unless
 #                                   CONTAINERS_STORAGE_CONF is set
-#   SMOKE_PORT=18265  CLIMB=<repo>/.venv/bin/climb  NOFILE / NPROC (container ulimits; default: what
+#   SMOKE_PORT=18265  CLIMB=<repo>/.venv/bin/climb  PY=<repo>/.venv/bin/python  NOFILE / NPROC (container ulimits; default: what
 #   this shell may set)  KEEP=1 (leave the containers running at the end)  SKIP_BUILD=1 (use IMAGE as
 #   it is)  LAYERS=1 (buildah --layers: cache the steps)
 set -euo pipefail
@@ -36,6 +36,12 @@ HOST_CA_BUNDLE=${HOST_CA_BUNDLE-/etc/ssl/certs/ca-certificates.crt}
 SMOKE_DIR=${SMOKE_DIR:-/var/tmp/climb-smoke}
 SMOKE_PORT=${SMOKE_PORT:-18265}
 CLIMB=${CLIMB:-$REPO/.venv/bin/climb}
+PY=${PY:-$REPO/.venv/bin/python}
+if [ ! -x "$PY" ] || [ ! -x "$CLIMB" ]; then
+    echo "smoke: error: no $PY or $CLIMB: the host side (climb submit, Ray's state API) runs from this" \
+         "checkout's venv; run \`make install\` first (or set PY= and CLIMB= to another environment)" >&2
+    exit 1
+fi
 NET=climb-smoke
 HEAD=climb-smoke-head
 WORKER=climb-smoke-worker
@@ -141,7 +147,7 @@ podman run -d --name "$WORKER" --hostname climb-worker "${node_opts[@]}" -e RAY_
 export RAY_AUTH_TOKEN=$token
 nodes=""
 for _ in $(seq 120); do
-    nodes=$("$REPO/.venv/bin/python" - "http://127.0.0.1:$SMOKE_PORT" <<'EOF' 2>/dev/null || true
+    nodes=$("$PY" - "http://127.0.0.1:$SMOKE_PORT" <<'EOF' 2>"$SMOKE_DIR/nodes.err" || true
 import sys
 from ray.util.state import list_nodes
 alive = [n for n in list_nodes(address=sys.argv[1]) if n.state == "ALIVE"]
@@ -151,7 +157,8 @@ EOF
     [ "$(wc -w <<<"$nodes")" = 2 ] && break
     sleep 1
 done
-[ "$(wc -w <<<"$nodes")" = 2 ] || { podman logs "$WORKER" | tail -20; fail "the worker did not join: nodes '$nodes'"; }
+[ "$(wc -w <<<"$nodes")" = 2 ] || { podman logs "$WORKER" | tail -20; tail -5 "$SMOKE_DIR/nodes.err";
+                                    fail "the worker did not join: nodes '$nodes' (the state API's last error above)"; }
 head_ip=$(podman inspect --format "{{(index .NetworkSettings.Networks \"$NET\").IPAddress}}" "$HEAD")
 worker_ip=$(podman inspect --format "{{(index .NetworkSettings.Networks \"$NET\").IPAddress}}" "$WORKER")
 echo "smoke: Ray nodes: $nodes (head container $head_ip, worker container $worker_ip)"
@@ -175,7 +182,7 @@ begin "checks"
 ok=1
 check() { if eval "$2"; then echo "PASS  $1"; else echo "FAIL  $1"; ok=0; fi; }
 check "the job server refuses a client with a wrong token" \
-      "! RAY_AUTH_TOKEN=wrong-token '$REPO/.venv/bin/python' -c \"from ray.job_submission import JobSubmissionClient as C; C('http://127.0.0.1:$SMOKE_PORT').list_jobs()\" >/dev/null 2>&1"
+      "! RAY_AUTH_TOKEN=wrong-token '$PY' -c \"from ray.job_submission import JobSubmissionClient as C; C('http://127.0.0.1:$SMOKE_PORT').list_jobs()\" >/dev/null 2>&1"
 check "climb submit exited 0 and the job SUCCEEDED" \
       "[ $code = 0 ] && grep -q 'finished: SUCCEEDED' '$SMOKE_DIR/submit.log'"
 check "submit saw a remote head behind 127.0.0.1 and ran the image's climb" \
