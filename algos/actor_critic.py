@@ -1,9 +1,11 @@
 """What the on-policy Gaussian actor-critics (TRPO, PPO) share: networks, normalizers, GAE, weights for the
 workers, transfer and checkpoint state. Each algorithm's file then holds only its own update.
 
-:class:`GaussianActorCritic` implements everything of :class:`algos.base.Algorithm` but ``update`` (and the
-optimizer its update steps with). A subclass sets :attr:`~GaussianActorCritic.config_class`, builds its
-optimizer in :meth:`~GaussianActorCritic._build_optimizer` and adds its own state through
+:class:`GaussianActorCritic` builds on :class:`algos.learner.ActorCriticLearner` (the constructor checks,
+``obs_norm``, ``modules``, frozen layers, the skeleton of ``load_pretrained``, ``state_io_sizes``) and
+implements everything else of :class:`algos.base.Algorithm` but ``update`` (and the optimizer its update
+steps with). A subclass sets :attr:`~GaussianActorCritic.config_class`, builds its optimizer in
+:meth:`~GaussianActorCritic._build_optimizer` and adds its own state through
 :meth:`~GaussianActorCritic._extra_state` / :meth:`~GaussianActorCritic._load_extra_state`.
 
 Networks (``modules``): ``pi``, a Gaussian policy ``N(mean = net(s), std = exp(log_std))`` with a
@@ -19,70 +21,52 @@ The config must have the fields ``policy_net``, ``value_net``, ``init_log_std``,
 from __future__ import annotations
 
 import copy
-import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
-from torch import nn
 
 from algos import seeding, transfer
+from algos.learner import ActorCriticLearner, norm_numpy, obs_normalizer
 from algos.maths import gae
 from algos.networks import build_gaussian_policy, build_value_function
 from algos.normalizer import RunningMeanStd
-from algos.policy import GaussianActorPolicy, make_weights
+from algos.policy import GaussianActorPolicy
 from algos.storage import TransitionBatch
 
-__all__ = ["GaussianActorCritic", "norm_numpy", "norm_state"]
+__all__ = ["GaussianActorCritic", "norm_state"]
 
 
-class GaussianActorCritic:
+class GaussianActorCritic(ActorCriticLearner):
     """Gaussian policy ``pi`` and value function ``vf`` with their normalizers (see the module docstring).
 
     Args:
-        obs_dim, act_dim: D, A.
-        action_low, action_high: (A,) action box (executed actions are clipped into it by the
+        obs_dim, act_dim, action_low, action_high, config, device: see
+            :class:`~algos.learner.ActorCriticLearner` (executed actions are clipped into the box by the
             worker policy; the Gaussian itself is unbounded).
-        config: an instance of :attr:`config_class` (None: its defaults).
-        device: torch device of the learner ("cpu", "cuda").
         seed: seeds network initialisation (inside a forked torch RNG, the global RNG is left
             untouched) and the minibatch / acting generators.
 
-    Attributes:
-        modules: ``nn.ModuleDict({"pi": ..., "vf": ...})``; freeze names are relative to it,
-            e.g. "pi.net.trunk", "pi.log_std", "vf.net.trunk.0".
+    Networks: ``pi`` and ``vf``, so freeze names read "pi.net.trunk", "pi.log_std", "vf.net.trunk.0".
     """
 
     policy_root: ClassVar[str] = "pi"
     value_root: ClassVar[str] = "vf"
     net_fields: ClassVar[tuple[str, str]] = ("policy_net", "value_net")
     on_policy: ClassVar[bool] = True
-    config_class: ClassVar[type]
+    action_size_key: ClassVar[str] = "log_std"
 
     def __init__(self, obs_dim: int, act_dim: int, action_low: np.ndarray, action_high: np.ndarray,
                  config: Any = None, device: str | torch.device = "cpu", seed: int = 0) -> None:
-        name, cls = type(self).__name__, self.config_class
-        self.config = cfg = config if config is not None else cls()
-        if not isinstance(cfg, cls):
-            raise ValueError(f"config must be a {cls.__name__}, got {type(cfg).__name__}")
-        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
-        self.action_low = np.asarray(action_low, np.float32).reshape(-1)
-        self.action_high = np.asarray(action_high, np.float32).reshape(-1)
-        if self.action_low.shape != (self.act_dim,) or self.action_high.shape != (self.act_dim,):
-            raise ValueError(
-                f"{name}: action_low/high shapes {self.action_low.shape}/{self.action_high.shape}"
-                f" != ({self.act_dim},)"
-            )
-        self.device = torch.device(device)
+        super().__init__(obs_dim, act_dim, action_low, action_high, config, device)
+        cfg = self.config
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.pi = build_gaussian_policy(obs_dim, act_dim, cfg.policy_net, cfg.init_log_std)
-            self.vf = build_value_function(obs_dim, cfg.value_net)
+            self.pi = build_gaussian_policy(self.obs_dim, self.act_dim, cfg.policy_net, cfg.init_log_std)
+            self.vf = build_value_function(self.obs_dim, cfg.value_net)
         self.pi.to(self.device)
         self.vf.to(self.device)
-        self.modules = nn.ModuleDict({"pi": self.pi, "vf": self.vf})
-        self.obs_norm = RunningMeanStd((obs_dim,), clip=cfg.obs_clip) if cfg.normalize_observations else None
         self.ret_norm = RunningMeanStd((), clip=None) if cfg.normalize_values else None
         # streams apart from the envs' (seeded with small integers from the same run seed; algos/seeding.py)
         self.rng = np.random.default_rng(seeding.stream(seed, seeding.LEARNER, 0))
@@ -90,26 +74,11 @@ class GaussianActorCritic:
         self.iterations = 0
         self.total_steps = 0
         self._residual = False
-        self._frozen: list[str] = []
         self._build_optimizer()
-
-    def _build_optimizer(self) -> None:
-        """(Re)build the optimizer(s) over the trainable parameters (after construction and transfer)."""
-        raise NotImplementedError
-
-    def finish_update(self) -> dict[str, float]:
-        """Deferred work of the last update; ``{}`` (an algorithm with none keeps this)."""
-        return {}
 
     # ------------------------------------------------------------------------------------------
     # acting / weights / worker side
     # ------------------------------------------------------------------------------------------
-
-    def _norm_obs(self, obs: np.ndarray) -> torch.Tensor:
-        obs = np.asarray(obs, np.float32)
-        if self.obs_norm is not None:
-            obs = self.obs_norm.normalize(obs)
-        return torch.as_tensor(obs, device=self.device)
 
     def _values(self, obs_t: torch.Tensor) -> torch.Tensor:
         """De-standardized V(s): (B, D) normalized obs -> (B,)."""
@@ -132,10 +101,6 @@ class GaussianActorCritic:
         single-process scripts; the cluster's workers use :meth:`worker_policy` instead."""
         return GaussianActorPolicy(self.pi, self.obs_norm, self.action_low, self.action_high, seed=seed)
 
-    def policy_weights(self) -> dict[str, np.ndarray]:
-        """Actor parameters + observation statistics as NumPy arrays (see :mod:`algos.policy`)."""
-        return make_weights(self.pi, self.obs_norm)
-
     @classmethod
     def worker_policy(cls, obs_dim: int, act_dim: int, action_low: np.ndarray, action_high: np.ndarray,
                       config: Any, residual: bool = False, seed: int = 0) -> GaussianActorPolicy:
@@ -149,8 +114,7 @@ class GaussianActorCritic:
             actor = build_gaussian_policy(obs_dim, act_dim, config.policy_net, config.init_log_std)
         if residual:
             actor.net = transfer.residualize(actor.net)
-        obs_norm = RunningMeanStd((obs_dim,), clip=config.obs_clip) if config.normalize_observations else None
-        return GaussianActorPolicy(actor, obs_norm, low, high, seed=seed)
+        return GaussianActorPolicy(actor, obs_normalizer(obs_dim, config), low, high, seed=seed)
 
     @classmethod
     def check_exploration(cls, config: Any, exploration: Any) -> None:
@@ -241,57 +205,14 @@ class GaussianActorCritic:
     # transfer
     # ------------------------------------------------------------------------------------------
 
-    def load_pretrained(
-        self,
-        source: str | os.PathLike | Mapping[str, Any],
-        freeze: Iterable[str] = (),
-        residual: bool = False,
-        load_critic: bool = True,
-        freeze_normalizer: bool | None = None,
-    ) -> list[str]:
-        """Start from another run's policy (and value function), freezing named layers.
-
-        Args:
-            source: a checkpoint file / run directory (read with ``torch.load(weights_only=True)``)
-                or an already loaded state; the algorithm state (a dict with "pi" and "vf": a TRPO or
-                PPO run's) is found anywhere inside it.
-            freeze: names relative to :attr:`modules` ("pi.net.trunk", "pi.net.trunk.0",
-                "pi.log_std", "vf.net.trunk", ...); nothing by default.
-            residual: thesis 4.9 residual head: the policy's mean becomes
-                ``head([trunk(obs), obs])``, initialised to reproduce the pretrained policy.
-            load_critic: also copy the value network and its return statistics (else it starts fresh).
-            freeze_normalizer: keep the copied observation statistics fixed in this run.
-                Default: True when any layer is frozen.
-
-        The pretrained observation statistics are copied too (the trunk expects inputs
-        normalized as in its own run); unless frozen they keep updating in this run, which
-        changes what a frozen layer computes for the same observation.
-
-        Returns:
-            names of the frozen parameters.
-
-        Raises:
-            ValueError: observation/action sizes differ (both named), or a layer name is unknown.
-        """
-        self.finish_update()
-        src = transfer.find_algo_state(transfer.read_state(source), (self.policy_root, self.value_root))
-        self._load_pretrained_networks(src, load_critic)
-        if self.obs_norm is not None and src.get("obs_norm") is not None:
-            self.obs_norm.load_state_dict(norm_numpy(src["obs_norm"]))
-        if load_critic and self.ret_norm is not None and src.get("ret_norm") is not None:
-            self.ret_norm.load_state_dict(norm_numpy(src["ret_norm"]))
-        if residual:
-            self._make_residual()
-        self._frozen = sorted(set(self._frozen) | set(transfer.freeze(self.modules, list(freeze))))
-        transfer.fix_normalizer(self.obs_norm, self._frozen, freeze_normalizer)
-        self._build_optimizer()
-        return list(self._frozen)
-
-    def _load_pretrained_networks(self, src: Mapping[str, Any], load_critic: bool) -> None:
-        """Copy ``pi`` (and ``vf``) after checking the sizes; a residual source makes ``pi`` residual."""
+    def _load_pretrained_state(self, src: Mapping[str, Any], residual: bool, load_critic: bool) -> None:
+        """Copy ``pi`` (and ``vf`` with its return statistics) after checking the sizes, and the observation
+        statistics: the trunk expects inputs normalized as in its own run (unless frozen they keep updating
+        in this run, which changes what a frozen layer computes for the same observation). A residual
+        source makes ``pi`` residual; ``residual``: the policy's mean becomes ``head([trunk(obs), obs])``."""
         name = type(self).__name__
         pi_state = transfer.to_tensor_state(src["pi"])
-        pre_obs, pre_act = self.state_io_sizes({"pi": pi_state})
+        pre_obs, pre_act = self._policy_io_sizes(pi_state)
         transfer.check_io_sizes(f"{name}.load_pretrained", pre_obs, self.obs_dim, pre_act, self.act_dim)
         if transfer.is_residual_state(pi_state) and not self._residual:
             self._make_residual()
@@ -303,21 +224,15 @@ class GaussianActorCritic:
             raise ValueError(
                 f"{name}.load_pretrained: pretrained network shapes differ from this config: {e}"
             ) from e
+        self._load_obs_norm(src)
+        if load_critic and self.ret_norm is not None and src.get("ret_norm") is not None:
+            self.ret_norm.load_state_dict(norm_numpy(src["ret_norm"]))
+        if residual:
+            self._make_residual()
 
     def _make_residual(self) -> None:
         self.pi.net = transfer.residualize(self.pi.net)
         self._residual = True
-
-    def frozen_parameters(self) -> list[str]:
-        """Full names (relative to :attr:`modules`) of frozen parameters."""
-        return transfer.frozen_parameter_names(self.modules)
-
-    @staticmethod
-    def state_io_sizes(algo_state: Mapping[str, Any]) -> tuple[int, int]:
-        """``(obs_dim, act_dim)`` of a saved :meth:`state_dict`: the policy's input width and the
-        length of its ``log_std``."""
-        pi = algo_state["pi"]
-        return transfer.input_size(pi, "net.trunk.0."), int(np.asarray(pi["log_std"]).shape[0])
 
     # ------------------------------------------------------------------------------------------
     # state
@@ -357,13 +272,10 @@ class GaussianActorCritic:
             self._make_residual()
         self.pi.load_state_dict(transfer.to_tensor_state(state["pi"]))
         self.vf.load_state_dict(transfer.to_tensor_state(state["vf"]))
-        for n, p in self.modules.named_parameters():
-            p.requires_grad_(n not in set(state.get("frozen", [])))
-        self._frozen = list(state.get("frozen", []))
+        self._set_frozen(state.get("frozen", ()))
         self._build_optimizer()
         self._load_extra_state(state)
-        if self.obs_norm is not None and state.get("obs_norm") is not None:
-            self.obs_norm.load_state_dict(norm_numpy(state["obs_norm"]))
+        self._load_obs_norm(state)
         if self.ret_norm is not None and state.get("ret_norm") is not None:
             self.ret_norm.load_state_dict(norm_numpy(state["ret_norm"]))
         self.iterations = int(state["iterations"])
@@ -381,7 +293,3 @@ def norm_state(norm: RunningMeanStd | None) -> dict[str, torch.Tensor] | None:
     if norm is None:
         return None
     return {k: torch.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in norm.state_dict().items()}
-
-
-def norm_numpy(state: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    return {k: v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v) for k, v in state.items()}
