@@ -3,7 +3,10 @@
 The cluster code (learner actor, driver, transfer, evaluation) only ever talks to an algorithm
 through :class:`Algorithm`; which algorithm a run uses is named once, in ``cluster.config.registry``.
 A new algorithm is one module in ``algos/`` with a class that satisfies this protocol, plus one
-registry line.
+registry line. Its class usually subclasses :class:`algos.learner.ActorCriticLearner` (as DDPG does, and
+TRPO and PPO through ``algos.actor_critic.GaussianActorCritic``), which holds what every algorithm here
+shares (constructor checks, observation normalizer, ``modules``, frozen layers, the skeleton of
+``load_pretrained``, ``state_io_sizes``), so that its module holds only its own maths and state.
 
 Order of calls made by the learner::
 

@@ -33,8 +33,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -44,25 +43,20 @@ from torch.nn import functional as F
 
 from algos import seeding
 from algos.config import DDPGConfig
+from algos.learner import ActorCriticLearner, obs_normalizer
 from algos.maths import polyak_update
 from algos.networks import QCritic, build_deterministic_actor
-from algos.normalizer import RunningMeanStd
 from algos.optim import make_adam
-from algos.policy import DeterministicActorPolicy, make_weights
+from algos.policy import DeterministicActorPolicy
 from algos.storage import ReplayBuffer, TransitionBatch
 from algos.transfer import (
     check_io_sizes,
-    find_algo_state,
-    fix_normalizer,
-    frozen_parameter_names,
     input_size,
     is_residual_state,
-    read_state,
     residualize,
     to_tensor_state,
     trainable_parameters,
 )
-from algos.transfer import freeze as freeze_layers
 
 __all__ = ["DDPG", "compute_loss_critic", "compute_loss_actor"]
 
@@ -105,19 +99,20 @@ def compute_loss_actor(actor: nn.Module, critic: nn.Module, obs: torch.Tensor) -
     return -critic(obs, actor(obs)).float().mean()
 
 
-class DDPG:
+class DDPG(ActorCriticLearner):
     """DDPG learner (see the module docstring for the maths and the buffers).
 
-    Implements :class:`algos.base.Algorithm`.
+    Implements :class:`algos.base.Algorithm` on :class:`~algos.learner.ActorCriticLearner` (constructor
+    checks, ``obs_norm``, ``modules``, frozen layers, the skeleton of ``load_pretrained``).
 
     Args:
-        obs_dim, act_dim: D, A.
+        obs_dim, act_dim, config, device: see :class:`~algos.learner.ActorCriticLearner`; ``config`` is a
+            :class:`~algos.config.DDPGConfig`.
         action_low, action_high: (A,) action box; the tanh-bounded actor never leaves it.
-        config: :class:`~algos.config.DDPGConfig`.
-        device: torch device of the networks ("cpu", "cuda").
         seed: seeds network initialization (inside a forked torch RNG, so global state is untouched) and
             the replay sampling generators.
 
+    Networks: ``actor`` and ``critic`` (and their target copies, outside :attr:`modules`).
     Counters: ``env_steps`` (transitions added), ``grad_steps`` (critic steps), ``actor_steps``.
     """
 
@@ -125,6 +120,8 @@ class DDPG:
     value_root: ClassVar[str] = "critic"
     net_fields: ClassVar[tuple[str, str]] = ("actor_net", "critic_net")
     on_policy: ClassVar[bool] = False
+    config_class: ClassVar[type] = DDPGConfig
+    action_size_key: ClassVar[str] = "center"  # the box centre of the tanh-bounded actor
 
     def __init__(
         self,
@@ -136,36 +133,21 @@ class DDPG:
         device: str | torch.device = "cpu",
         seed: int = 0,
     ) -> None:
-        self.config = cfg = config if config is not None else DDPGConfig()
-        if not isinstance(cfg, DDPGConfig):
-            raise ValueError(f"config must be a DDPGConfig, got {type(cfg).__name__}")
-        for name, v in (("obs_dim", obs_dim), ("act_dim", act_dim)):
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{name}={v!r} must be an integer >= 1")
-        low = np.asarray(action_low, np.float64).reshape(-1)
-        high = np.asarray(action_high, np.float64).reshape(-1)
-        if low.shape != (act_dim,) or high.shape != (act_dim,):
-            raise ValueError(
-                f"action_low/action_high must have shape ({act_dim},), got {low.shape}, {high.shape}"
-            )
-        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
-        self.action_low, self.action_high = low, high
-        self.device = torch.device(device)
+        super().__init__(obs_dim, act_dim, action_low, action_high, config, device)
+        cfg = self.config
         self.seed = int(seed)
         # None: plain float32 passes; otherwise the autocast dtype of the losses (DDPGConfig.matmul_dtype)
         self._amp_dtype = None if cfg.matmul_dtype == "float32" else getattr(torch, cfg.matmul_dtype)
 
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
-            actor = build_deterministic_actor(self.obs_dim, low, high, cfg.actor_net)
+            # the box as given (the actor keeps its centre and half-range from float64), not the float32 copy
+            actor = build_deterministic_actor(self.obs_dim, action_low, action_high, cfg.actor_net)
             critic = QCritic(self.obs_dim, self.act_dim, cfg.critic_net, cfg.critic_action_layer)
         self.actor = actor.to(self.device)
         self.critic = critic.to(self.device)
-        self._build_targets_and_optimizers()
+        self._build_optimizer()
 
-        self.obs_norm = (
-            RunningMeanStd((self.obs_dim,), clip=cfg.obs_clip) if cfg.normalize_observations else None
-        )
         # samplers apart from the envs' streams (seeded with small integers from the same run seed)
         self.replay = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim,
                                    seed=seeding.stream(self.seed, seeding.LEARNER, 0))
@@ -179,10 +161,11 @@ class DDPG:
         self.grad_steps = 0
         self.actor_steps = 0
         self._credit = 0.0  # fractional gradient steps owed (UTD carry-over)
-        self.frozen: list[str] = []
 
     # ------------------------------------------------------------------ construction helpers
-    def _build_targets_and_optimizers(self) -> None:
+    def _build_optimizer(self) -> None:
+        """The target copies of both networks, both Adam optimizers and the Polyak pairs, over the trainable
+        parameters (after construction, transfer and loading a state)."""
         cfg = self.config
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
@@ -207,18 +190,7 @@ class DDPG:
         self._polyak_targets = [t for t, _ in pairs]
         self._polyak_sources = [o for _, o in pairs]
 
-    @property
-    def modules(self) -> nn.ModuleDict:
-        """``{"actor": ..., "critic": ...}``: the namespace of :meth:`load_pretrained`'s layer names."""
-        return nn.ModuleDict({"actor": self.actor, "critic": self.critic})
-
     # ------------------------------------------------------------------ acting
-    def _norm(self, obs: np.ndarray) -> torch.Tensor:
-        obs = np.asarray(obs, np.float32)
-        if self.obs_norm is not None:
-            obs = self.obs_norm.normalize(obs)
-        return torch.as_tensor(obs, dtype=torch.float32, device=self.device)
-
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """(N, D) raw observations -> (N, A) actions ``mu(s)`` inside the box.
 
@@ -229,16 +201,12 @@ class DDPG:
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"obs must have shape (N, {self.obs_dim}), got {obs.shape}")
         with torch.no_grad():
-            return self.actor(self._norm(obs)).cpu().numpy().astype(np.float32)
+            return self.actor(self._norm_obs(obs)).cpu().numpy().astype(np.float32)
 
     def make_policy(self, seed: int = 0) -> DeterministicActorPolicy:
         """A CPU copy of the current actor (plus normalizer), for single-process scripts; the cluster's
         workers use :meth:`worker_policy` instead. Load :meth:`policy_weights` into it."""
         return DeterministicActorPolicy(self.actor, self.obs_norm, seed=seed)
-
-    def policy_weights(self) -> dict[str, np.ndarray]:
-        """Actor parameters and normalizer statistics as a flat dict of NumPy arrays (``algos.policy``)."""
-        return make_weights(self.actor, self.obs_norm)
 
     @classmethod
     def worker_policy(cls, obs_dim: int, act_dim: int, action_low: np.ndarray, action_high: np.ndarray,
@@ -253,8 +221,7 @@ class DDPG:
             actor = build_deterministic_actor(obs_dim, low, high, config.actor_net)
         if residual:
             actor.net = residualize(actor.net)
-        obs_norm = RunningMeanStd((obs_dim,), clip=config.obs_clip) if config.normalize_observations else None
-        return DeterministicActorPolicy(actor, obs_norm, seed=seed)
+        return DeterministicActorPolicy(actor, obs_normalizer(obs_dim, config), seed=seed)
 
     @staticmethod
     def check_exploration(config: DDPGConfig, exploration: Any) -> None:
@@ -337,10 +304,6 @@ class DDPG:
             "exploration_buffer_size": float(0 if self.replay_explore is None else len(self.replay_explore)),
         }
 
-    def finish_update(self) -> dict[str, float]:
-        """Nothing of an update is ever deferred: always ``{}``."""
-        return {}
-
     def _sample(self) -> tuple[dict[str, torch.Tensor], int]:
         """Minibatch (tensors, normalized obs) and the number of leading rows that come from B^d."""
         bs = self.config.batch_size
@@ -360,8 +323,8 @@ class DDPG:
                 k: np.concatenate([p[k] for p in parts]) for k in _MINIBATCH_KEYS
             }
         out = {
-            "obs": self._norm(data["obs"]),
-            "next_obs": self._norm(data["next_obs"]),
+            "obs": self._norm_obs(data["obs"]),
+            "next_obs": self._norm_obs(data["next_obs"]),
             "actions": torch.as_tensor(data["actions"], dtype=torch.float32, device=self.device),
             "rewards": torch.as_tensor(data["rewards"], dtype=torch.float32, device=self.device),
             "terminated": torch.as_tensor(data["terminated"], dtype=torch.float32, device=self.device),
@@ -466,16 +429,13 @@ class DDPG:
             self.critic.net = residualize(self.critic.net)
         self.actor.load_state_dict(to_tensor_state(state["actor"]))
         self.critic.load_state_dict(to_tensor_state(state["critic"]))
-        for p in self.modules.parameters():
-            p.requires_grad_(True)
-        self.frozen = freeze_layers(self.modules, state["frozen"]) if state.get("frozen") else []
-        self._build_targets_and_optimizers()
+        self._set_frozen(state.get("frozen", ()))
+        self._build_optimizer()
         self.actor_target.load_state_dict(to_tensor_state(state["actor_target"]))
         self.critic_target.load_state_dict(to_tensor_state(state["critic_target"]))
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
-        if self.obs_norm is not None and state.get("obs_norm") is not None:
-            self.obs_norm.load_state_dict(state["obs_norm"])
+        self._load_obs_norm(state)
         self.replay.load_state_dict(state["replay"])
         if self.replay_explore is not None and state.get("replay_explore") is not None:
             self.replay_explore.load_state_dict(state["replay_explore"])
@@ -484,39 +444,17 @@ class DDPG:
         self.actor_steps, self._credit = int(c["actor_steps"]), float(c["credit"])
 
     # ------------------------------------------------------------------ transfer
-    def load_pretrained(
-        self,
-        source: str | os.PathLike | Mapping[str, Any],
-        freeze: Iterable[str] = (),
-        residual: bool = False,
-        load_critic: bool = True,
-        freeze_normalizer: bool | None = None,
-    ) -> list[str]:
-        """Start from another run's actor (and critic), freeze named layers (thesis 4.9).
-
-        Args:
-            source: checkpoint file / run directory / state dict containing a DDPG state (found
-                anywhere inside, by its "actor" and "critic" keys).
-            freeze: layer names in the namespace of :attr:`modules`, e.g. ``["actor.net.trunk",
-                "critic.net.trunk.0"]``; prefix match (see :func:`algos.transfer.freeze`).
-            residual: wrap each loaded network as ``head([trunk(x), x])`` (initialized to reproduce the
-                pretrained function).
-            load_critic: also load the critic (otherwise it keeps its fresh initialization).
-            freeze_normalizer: keep the copied observation statistics fixed in this run, so a frozen
-                layer keeps computing the same features of an observation. Default: True when any
-                layer is frozen.
-
-        Returns the names of the frozen parameters. Replay buffers, optimizers' moments and counters are
-        not transferred (a new task). Mismatched sizes raise ValueError naming both sizes.
-        """
-        names = list(freeze)
-        st = find_algo_state(read_state(source), (self.policy_root, self.value_root))
-        actor_state = st["actor"]
-        pre_obs, pre_act = _actor_io_sizes(actor_state)
+    def _load_pretrained_state(self, src: Mapping[str, Any], residual: bool, load_critic: bool) -> None:
+        """Copy the actor (and the critic, when ``load_critic``) after checking the sizes of each, and the
+        observation statistics; a network from a residual source gets its head first, and ``residual``
+        wraps each loaded network as ``head([trunk(x), x])``. Replay buffers, optimizers' moments and
+        counters are not transferred (a new task); the targets are copied from the result."""
+        actor_state = src["actor"]
+        pre_obs, pre_act = self._policy_io_sizes(actor_state)
         check_io_sizes("DDPG.load_pretrained (actor)", pre_obs, self.obs_dim, pre_act, self.act_dim)
         loaded = [(self.actor, actor_state)]
         if load_critic:
-            critic_state = st["critic"]
+            critic_state = src["critic"]
             c_obs, c_act = _critic_io_sizes(critic_state, self.critic.action_layer, self.act_dim)
             check_io_sizes("DDPG.load_pretrained (critic)", c_obs, self.obs_dim, c_act, self.act_dim)
             loaded.append((self.critic, critic_state))
@@ -527,27 +465,16 @@ class DDPG:
             module.load_state_dict(to_tensor_state(state))
             if residual and not pre_res:
                 module.net = residualize(module.net)
-        if self.obs_norm is not None and st.get("obs_norm") is not None:
-            self.obs_norm.load_state_dict(st["obs_norm"])
-        for p in self.modules.parameters():
-            p.requires_grad_(True)
-        self.frozen = freeze_layers(self.modules, names) if names else []
-        fix_normalizer(self.obs_norm, self.frozen, freeze_normalizer)
-        self._build_targets_and_optimizers()
-        return list(self.frozen)
+        self._load_obs_norm(src)
 
-    def frozen_parameters(self) -> list[str]:
-        """Names (in :attr:`modules`) of parameters that no update changes."""
-        return frozen_parameter_names(self.modules)
-
-    @staticmethod
-    def state_io_sizes(algo_state: Mapping[str, Any]) -> tuple[int, int]:
+    @classmethod
+    def state_io_sizes(cls, algo_state: Mapping[str, Any]) -> tuple[int, int]:
         """``(obs_dim, act_dim)`` of a saved :meth:`state_dict`: its ``sizes`` entry, or (older states)
         the actor's input width and action box length."""
         sizes = algo_state.get("sizes")
         if isinstance(sizes, dict) and "obs_dim" in sizes and "act_dim" in sizes:
             return int(sizes["obs_dim"]), int(sizes["act_dim"])
-        return _actor_io_sizes(algo_state["actor"])
+        return super().state_io_sizes(algo_state)
 
 
 def _critic_io_sizes(critic_state: Mapping[str, Any], action_layer: int, act_dim: int) -> tuple[int, int]:
@@ -564,8 +491,3 @@ def _critic_io_sizes(critic_state: Mapping[str, Any], action_layer: int, act_dim
     last = max(branch, key=lambda k: int(k.split(".")[1]))
     features = int(critic_state[last].shape[0])
     return input_size(critic_state, "obs_net.0."), joined - features
-
-
-def _actor_io_sizes(actor_state: Mapping[str, Any]) -> tuple[int, int]:
-    """``(obs_dim, act_dim)`` from an actor's state_dict (first Linear's input, the box centre's length)."""
-    return input_size(actor_state, "net.trunk.0."), int(np.asarray(actor_state["center"]).shape[0])

@@ -109,6 +109,21 @@ def test_load_pretrained_freezes_with_the_uniform_keywords(cls):
 
 
 @ALGOS
+def test_a_later_transfer_keeps_the_layers_frozen_already(cls):
+    """load_state_dict restores the frozen names; a load_pretrained after it freezes more, never fewer."""
+    src = _make(cls)
+    policy_layer, value_layer = f"{cls.policy_root}.net.trunk.0", f"{cls.value_root}.net.trunk.0"
+    first = _make(cls, seed=1)
+    first.load_pretrained(src.state_dict(), freeze=[policy_layer])
+    later = _make(cls, seed=2)
+    later.load_state_dict(copy.deepcopy(first.state_dict()))
+    assert later.frozen == first.frozen == [f"{policy_layer}.bias", f"{policy_layer}.weight"]
+    frozen = later.load_pretrained(src.state_dict(), freeze=[value_layer])
+    both = sorted(f"{layer}.{name}" for layer in (policy_layer, value_layer) for name in ("bias", "weight"))
+    assert frozen == later.frozen == sorted(later.frozen_parameters()) == both
+
+
+@ALGOS
 @pytest.mark.parametrize("residual", [False, True])
 def test_worker_policy_acts_like_the_learner(cls, residual):
     algo = _make(cls)

@@ -405,7 +405,7 @@ def test_gradient_steps_match_stable_baselines3_on_the_same_minibatches():
             with torch.no_grad():
                 a.weight.copy_(b.weight)
                 a.bias.copy_(b.bias)
-    ours._build_targets_and_optimizers()  # targets copied from the online nets (as SB3's), fresh Adam moments
+    ours._build_optimizer()  # targets copied from the online nets (as SB3's), fresh Adam moments
     rng = np.random.default_rng(0)
     batches = [
         {"obs": rng.normal(size=(32, 11)), "actions": rng.uniform(-1, 1, size=(32, 3)),

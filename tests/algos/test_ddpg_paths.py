@@ -136,7 +136,7 @@ def test_normalized_observations_are_clipped_at_obs_clip():
     algo = _algo(_cfg(normalize_observations=True, obs_clip=0.5))
     algo.add(_batch())
     far = np.concatenate([np.full((1, OBS), 1e4), np.full((1, OBS), -1e4)]).astype(np.float32)
-    np.testing.assert_array_equal(algo._norm(far).numpy(), [[0.5] * OBS, [-0.5] * OBS])
+    np.testing.assert_array_equal(algo._norm_obs(far).numpy(), [[0.5] * OBS, [-0.5] * OBS])
 
 
 def test_worker_policy_built_from_the_config_acts_like_the_learner():
