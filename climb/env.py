@@ -55,7 +55,8 @@ Time limits are the registration's ``max_episode_steps`` (truncation, never term
   (or ``groove_width``): the spacing of those grooves. Changing it changes the number of grooves, hence
   the terrain's structure: such a level is compiled (below).
 * ``"pothole_depth"``: float in (0, 0.45] m: the depth of every pothole.
-* ``"start_x"``: float: spawn x (``None`` restores the course's ``spawn_x``).
+* ``"start_x"``: float, or a range ``[low, high]`` drawn at every reset: spawn x (``None`` restores the
+  course's ``spawn_x``); on a slope the Ant spawns pitched into it.
 
 Each continuous option (``slope_deg``, ``friction``, ``groove_depth``, ``groove_width``, ``groove_spacing``,
 ``pothole_depth``) also takes a range ``[low, high]``: every reset then draws the value uniformly from it
@@ -122,6 +123,25 @@ try:  # np.interp's Python wrapper (complex-number checks) costs more than the l
 except ImportError:  # pragma: no cover - NumPy < 2
     def _interp(x, xp, fp, left, right):
         return np.interp(x, xp, fp, left=left, right=right)
+
+
+def _check_start_x_option(v: Any) -> float | tuple[float, float] | None:
+    """The ``start_x`` reset option: None, a number, or a range ``[low, high]`` every reset draws from."""
+    if v is None:
+        return None
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(x) for x in v):
+        lo, hi = float(v[0]), float(v[1])
+        if lo > hi:
+            raise ValueError(f"start_x: the range {list(v)!r} has low > high")
+        return (lo, hi) if lo < hi else lo
+    if not _is_number(v):
+        raise ValueError(f"start_x={v!r} must be a number in [-2, course length) or None, or a range "
+                         "[low, high] of such numbers")
+    return float(v)
+
+
+def _is_number(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float))
 
 
 def _check_start_x(x0: float, course: Course) -> None:
@@ -297,14 +317,11 @@ class ClimbAntEnv(gymnasium.Env):
         for name in LEVEL_RANGES.keys() & options.keys():
             v = options[name]
             level[name] = None if v is None else check_level_option(name, v)
-        start_x = self._start_x
-        if "start_x" in options:
-            start_x = options["start_x"]
-            if start_x is not None and (isinstance(start_x, bool) or not isinstance(start_x, (int, float))):
-                raise ValueError(f"start_x={start_x!r} must be a number in [-2, course length) or None")
+        start_x = _check_start_x_option(options["start_x"]) if "start_x" in options else self._start_x
         for corner in corners(level):  # also checks kept values against a new course
             course = self._course_variant(base, corner)
-            _check_start_x(course.spawn_x if start_x is None else float(start_x), course)  # also a kept one
+            for x0 in (course.spawn_x,) if start_x is None else np.atleast_1d(start_x):  # also a kept one
+                _check_start_x(float(x0), course)
         self._base_course, self._level, self._start_x = base, level, start_x
 
     @property
@@ -337,8 +354,10 @@ class ClimbAntEnv(gymnasium.Env):
         if options or self._ranged:
             self._load_course(self._course_variant(self._base_course, self._draw(self._level)))
         course = self.course
-        x0 = course.spawn_x if self._start_x is None else float(self._start_x)
-        _check_start_x(x0, course)
+        x0 = course.spawn_x if self._start_x is None else self._start_x
+        if isinstance(x0, tuple):  # a spawn range: drawn after the terrain, from the same generator
+            x0 = float(self.np_random.uniform(*x0))
+        _check_start_x(float(x0), course)
         seg = course.segments[course.segment_index(x0)]
         sloped = seg.kind in _SLOPED_KINDS and x0 >= 0.0  # x < 0: the flat apron before the course
         a = math.radians(seg.angle_deg) if sloped else 0.0

@@ -295,6 +295,27 @@ def test_a_bad_start_x_is_refused_without_sticking():
     assert env.unwrapped.course.name == "slope-18"
 
 
+def test_a_start_x_range_spawns_somewhere_new_at_every_reset_and_a_seed_repeats_it():
+    env = gymnasium.make("climb/AntGroovedSlope-v0", course="grooved-18", reset_noise_scale=0.0)
+    starts = []
+    for seed in range(8):
+        env.reset(seed=seed, options={"start_x": [2.0, 10.0]})
+        starts.append(float(env.unwrapped.data.qpos[0]))
+        _, _, terminated, _, _ = env.step(np.zeros(8))
+        assert not terminated  # a spawn on the slope stands
+    assert len({round(x, 3) for x in starts}) == 8 and 1.5 < min(starts) and max(starts) < 10.5
+    env.reset(seed=3, options={"start_x": [2.0, 10.0]})
+    assert float(env.unwrapped.data.qpos[0]) == starts[3]
+    env.reset(seed=3)  # the range stays the env's level until an option changes it
+    assert float(env.unwrapped.data.qpos[0]) == starts[3]
+    with pytest.raises(ValueError, match=r"start_x: 100.0 is outside \[-2, "):
+        env.reset(options={"start_x": [2.0, 100.0]})
+    with pytest.raises(ValueError, match="has low > high"):
+        env.reset(options={"start_x": [5.0, 2.0]})
+    with pytest.raises(ValueError, match="range"):
+        env.reset(options={"start_x": [1.0, 2.0, 3.0]})
+
+
 @pytest.mark.parametrize("course", ["slope-36", "slope-45", "grooved-45"])
 def test_standing_on_a_steep_slope_is_healthy(course):
     """Torso height is checked along the surface normal: 0.75 m from a 45 degree slope is 1.06 m above it."""
