@@ -427,7 +427,7 @@ def _add_eval_parser(sub) -> None:
                    help="course preset, or variant-ANGLE-SEED (a course of the variant family: random "
                         "grooves, friction and length, 1-3 slopes) to evaluate on (default: the trained env)")
     p.add_argument("--level", action="append", default=[], metavar="KEY=VALUE",
-                   help="reset option laid over the run's level (the options all its levels set), "
+                   help="reset option laid over the run's level (the options all its levels set alike), "
                         "e.g. --level slope_deg=36 (repeatable)")
     p.add_argument("--video", default=None, metavar="OUT.mp4",
                    help="write an mp4 of the episodes, one after the other, up to --video-frames frames")

@@ -217,10 +217,11 @@ def evaluate(path: str | Path, episodes: int = 5, course: str | None = None, vid
 def _saved_level(cfg, state: dict, rung_keys: bool = True) -> dict[str, Any]:
     """The level the checkpoint's curriculum hands env 0 (the config's first level if it does not load).
 
-    ``rung_keys`` False keeps only the options that every level of the curriculum sets (e.g. ``start_x``
-    and ``slope_deg``): the base that ``--level`` overrides are laid over, so that ``--level slope_deg=30``
-    of a run whose env 0 was on a ``{slope_deg: 33, groove_depth: 0.2}`` rung is the ladder's 30 degrees
-    with its own grooves, not 30 degrees with the rung's."""
+    ``rung_keys`` False keeps only the options that every level of the curriculum sets to the same value
+    (e.g. ``start_x: 2.0``) and the curriculum's value key (``slope_deg``): the base that ``--level``
+    overrides are laid over, so that ``--level slope_deg=30`` of a run whose env 0 was on a ``{slope_deg:
+    33, groove_depth: 0.2}`` rung is the ladder's 30 degrees with its own grooves, not 30 degrees with the
+    rung's; and a spawn or terrain range that only some rungs draw from is not drawn."""
     curriculum = make_run_curriculum(cfg)
     try:
         curriculum.load_state_dict(state["curriculum"])
@@ -229,8 +230,9 @@ def _saved_level(cfg, state: dict, rung_keys: bool = True) -> dict[str, Any]:
                       "starting level", stacklevel=3)
     level = curriculum.level_for(0)
     if not rung_keys:
-        common = set.intersection(*(set(lv) for lv in curriculum.all_levels()))
-        level = {k: v for k, v in level.items() if k in common}
+        ladder = curriculum.all_levels()
+        level = {k: v for k, v in level.items()
+                 if k == cfg.curriculum.value_key or all(k in lv and lv[k] == v for lv in ladder)}
     return level
 
 

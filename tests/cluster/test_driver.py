@@ -321,7 +321,7 @@ def test_workers_that_cannot_fit_fail_before_any_actor(ray_session, tmp_path):
 def test_eval_level_overrides_drop_the_options_of_env_0s_rung():
     """``climb eval --level slope_deg=30`` of a run whose env 0 was on a ``{slope_deg: 33, groove_depth:
     0.2}`` rung evaluates 30 degrees with the ladder's own grooves; without overrides, the rung as it is."""
-    from cluster.config.loader import config_from_dict
+    from cluster.config.loader import config_from_dict, config_to_dict
     from cluster.runtime.evaluate import _saved_level
     from cluster.runtime.factory import make_run_curriculum
 
@@ -336,3 +336,10 @@ def test_eval_level_overrides_drop_the_options_of_env_0s_rung():
     assert cur.level_for(0) == ladder[1]
     assert _saved_level(cfg, state) == ladder[1]
     assert _saved_level(cfg, state, rung_keys=False) == {"slope_deg": 33.0, "start_x": 2.0}
+    # a spawn range that only the upper rung draws from is that rung's too
+    spawn = [ladder[0], {**ladder[1], "start_x": [2.0, 10.5]}]
+    cfg = config_from_dict({**config_to_dict(cfg), "curriculum": {
+        "kind": "terrain_levels", "terrain_levels": {"levels": spawn, "initial_levels": 2}}})
+    cur = make_run_curriculum(cfg)
+    cur.update([{"env_id": 0, "level": spawn[0], "success": True, "progress": 1.0}], env_step=0)
+    assert _saved_level(cfg, {"curriculum": cur.state_dict()}, rung_keys=False) == {"slope_deg": 33.0}

@@ -1,0 +1,69 @@
+# Run 10's recipe (configs/ant_grooved_random_ppo.yaml: PPO, terrain drawn per episode, replay 0.2) with the
+# spawn drawn along the course: on every rung above the flat one, each episode starts anywhere from 1 m before
+# the slope to 0.5 m below its crest (start_x: [2.0, 10.5]). Both PPO seeds of run 10 got up most of every
+# steep slope and then stalled at its crest (the bend from slope to flat, 9 m from the usual spawn) or on the
+# flat after it; an episode that starts at the foot reaches the crest rarely, so the crest is trained rarely.
+# Here more than a quarter of the episodes start within 3 m of it. An episode's progress (what the rungs
+# promote on) is measured from where it started. The flat rung keeps the one spawn, so the options every rung
+# sets do not include start_x: `climb eval --level` and `climb report` spawn at the course's own start as for
+# other runs (the periodic evaluation at each rung draws the spawn as training does).
+name: ant_grooved_random_ppo_spawn
+
+env:
+  id: climb/AntGroovedSlope-v0
+  kwargs:
+    course: grooved-18      # 3 m flat, 8 m grooved slope, 2 m flat; the curriculum sets the angle
+    reward_mode: climb
+    stall_steps: 100        # 0.1 m of progress (stall_distance) within 100 steps, or the episode ends
+  max_episode_steps: 1000
+
+algo:
+  name: ppo
+  init_log_std: -1.0      # policy std 0.37 at the start, as the TRPO runs
+  policy_net: {hidden_sizes: [64, 64], activation: tanh}
+  value_net: {hidden_sizes: [64, 64], activation: tanh}
+  n_epochs: 5
+  minibatch_size: 2048
+  learning_rate: 0.0003
+  lr_schedule: adaptive
+  desired_kl: 0.01
+  clip_range: 0.2
+  vf_coef: 1.0
+  max_grad_norm: 1.0
+  ent_coef: 0.0
+
+workers:
+  num_workers: 2
+  envs_per_worker: 4
+
+train:
+  total_steps: 10000000
+  steps_per_iteration: 8192
+  seed: 0
+
+checkpoint:
+  every: 40
+  keep: 3
+
+logging:
+  eval_every: 40
+  eval_episodes: 2
+
+curriculum:
+  kind: terrain_levels
+  terrain_levels:
+    levels:
+      - {slope_deg: 0.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 10.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 20.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 25.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 30.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 33.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 36.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 40.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 45.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+    #                 0    10   20    25    30    33    36    40    45 degrees
+    promote_progress: [0.5, 0.5, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85]
+    demote_progress: 0.15
+    initial_levels: 2
+    replay_fraction: 0.2
