@@ -109,7 +109,8 @@ class WorkersConfig:
     placement: str = "spread"
     """Where Ray puts the worker actors: ``spread`` (Ray's ``SPREAD`` strategy: over all the nodes that
     have room, in turn) or ``default`` (Ray's default: the driver's node first, others when it is busy).
-    The learner always goes where its resources are (a GPU node with ``train.device: cuda``)."""
+    The learner goes where its resources are: a GPU node with ``train.device: cuda``, else the driver's
+    node when it has room (a worker node's loss then never takes the learner along)."""
     resources: dict[str, float] = field(default_factory=dict)
     """Custom Ray resources each worker actor requests besides its CPUs, e.g. ``{rollout: 1}`` to keep the
     workers on the nodes started with ``ray start --resources='{"rollout": 8}'``. The run is refused

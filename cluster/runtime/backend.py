@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import ray
-from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
+from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy, PlacementGroupSchedulingStrategy
 
 __all__ = ["InlineBackend", "PlacementGroupBackend", "RayBackend"]
 
@@ -35,21 +35,26 @@ class RayBackend:
 
     def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
                     num_gpus: float = 0.0, resources: dict[str, float] | None = None,
-                    spread: bool = False) -> Any:
+                    spread: bool = False, node_id: str | None = None) -> Any:
         """``cls(*args)`` as an actor. ``max_task_retries=0``: a silent retry would run on a restarted,
         weightless actor (the pool re-synchronises it and resubmits instead).
 
         ``resources``: custom Ray resources it needs besides CPUs and GPUs. ``spread``: Ray's ``SPREAD``
         scheduling strategy (the actors started so go to the nodes in turn, as far as they have room; a
         restart after its node is lost goes to any node with room), else Ray's default strategy.
+        ``node_id``: the node it should go to when that node has room (a soft node affinity: elsewhere
+        when it has none); Ray's default would put an actor that asks for no CPU on any node.
         """
         options: dict[str, Any] = {"max_restarts": max_restarts, "max_task_retries": 0, "num_cpus": num_cpus,
-                                   "num_gpus": num_gpus, "scheduling_strategy": self._strategy(spread)}
+                                   "num_gpus": num_gpus,
+                                   "scheduling_strategy": self._strategy(spread, node_id)}
         if resources:
             options["resources"] = dict(resources)
         return self.ray.remote(cls).options(**options).remote(*args)
 
-    def _strategy(self, spread: bool) -> Any:
+    def _strategy(self, spread: bool, node_id: str | None = None) -> Any:
+        if node_id is not None:
+            return NodeAffinitySchedulingStrategy(node_id, soft=True)
         return "SPREAD" if spread else "DEFAULT"
 
     def get(self, ref: Any, timeout: float | None = None) -> Any:
@@ -92,7 +97,7 @@ class PlacementGroupBackend(RayBackend):
         self.placement_group, self.bundles = placement_group, [dict(b) for b in bundles]
         self._started = 0
 
-    def _strategy(self, spread: bool) -> Any:
+    def _strategy(self, spread: bool, node_id: str | None = None) -> Any:
         index = self._started if self._started < len(self.bundles) else -1
         self._started += 1
         return PlacementGroupSchedulingStrategy(self.placement_group, placement_group_bundle_index=index,
@@ -176,7 +181,7 @@ class InlineBackend:
 
     def start_actor(self, cls: type, *args: Any, max_restarts: int = 0, num_cpus: float = 1.0,
                     num_gpus: float = 0.0, resources: dict[str, float] | None = None,
-                    spread: bool = False) -> _Handle:
+                    spread: bool = False, node_id: str | None = None) -> _Handle:
         return _Handle(cls(*args))
 
     def get(self, ref: Any, timeout: float | None = None) -> Any:

@@ -116,8 +116,11 @@ class Run:
         cfg, setup = self.cfg, self.setup
         learner_cpus, learner_gpus = self._check_resources()
         together = self._start_together()
+        # a CPU learner goes to the driver's node when it has room: the run ends with that node anyway, so
+        # no other node's loss can take the learner (and the weights since the last checkpoint) with it
         self.learner = self.backend.start_actor(Learner, setup.learner_spec, num_cpus=learner_cpus,
-                                                num_gpus=learner_gpus)
+                                                num_gpus=learner_gpus,
+                                                node_id=self.backend.node_id() if learner_gpus == 0 else None)
         w = cfg.workers
 
         def start_pool(wait: bool) -> WorkerPool:

@@ -10,6 +10,7 @@ and train the default experiment shrunk to a few thousand env steps:
   head node and the run ends with the same step count, iterations, updates and curriculum state as the
   undisturbed run of the same seed (the restarted worker draws fresh random streams, so its episodes, the
   returns and the weights differ);
+* the learner goes to the driver's node although another node is idler (Ray's default would pick that one);
 * a batch accepted from a worker on another node reaches the learner although that node is lost right
   after (``Learner.prefetch``), while one that was not handed over is reported as lost;
 * the node holding the learner (there because it alone has the GPU that ``train.device: cuda`` asks
@@ -256,6 +257,35 @@ def test_a_batch_handed_to_the_learner_outlives_its_worker_s_node(cluster, tmp_p
         run.close()
         if node in cluster.worker_nodes:
             cluster.remove_node(node)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_the_learner_goes_to_the_driver_s_node_though_another_is_idler(cluster, tmp_path):
+    """The driver's node busy (3 of its 4 CPUs held), another idle: Ray's default would put the learner on
+    the idle one, whose loss would then take the learner along; it goes to the driver's node."""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    node = cluster.add_node(num_cpus=4)
+    busy = ray.remote(num_cpus=3)(_Idle).options(
+        scheduling_strategy=NodeAffinitySchedulingStrategy(cluster.head_id, soft=False)).remote()
+    try:
+        ray.get(busy.ping.remote())
+        run = Run(prepare(tiny_climb(), tmp_path), RayBackend(), progress=False)
+        try:
+            assert run.learner_info["node_id"] == cluster.head_id
+            assert [s.node_id for s in run.pool.slots] == [node.node_id, node.node_id]
+        finally:
+            run.close()
+    finally:
+        ray.kill(busy)
+        cluster.remove_node(node)
+
+
+class _Idle:
+    def ping(self) -> int:
+        return 1
 
 
 @pytest.mark.slow
