@@ -2,8 +2,8 @@
 
 The Ray rollout worker is a thin shell around exactly this class. It deliberately avoids
 Gymnasium's vector envs so that there is no auto-reset ambiguity: each env is stepped in a plain
-loop, the true ``next_obs`` is recorded before any reset, and a finished env is reset (with the
-pending curriculum reset options) at the start of the next step.
+loop, the true ``next_obs`` is recorded before any reset, and a finished env is reset (with its
+pending reset options, see :meth:`Collector.set_reset_options`) at the start of the next step.
 
 One step for all envs::
 
@@ -43,17 +43,18 @@ from algos import seeding
 from algos.storage import TransitionBatch
 
 
-class LevelRejected(ValueError):
-    """An env refused the reset options (a curriculum level) it was given.
+class ResetOptionsRejected(ValueError):
+    """An env's ``reset`` refused (``TypeError`` or ``ValueError``) the reset options it was given.
 
     Attributes:
         env_index: which of the collector's envs.
-        level: the options it refused.
+        options: the options it refused, as set (without the None passed for dropped keys).
+        cause: the env's error message.
     """
 
-    def __init__(self, env_index: int, level: dict, cause: Exception) -> None:
-        super().__init__(f"env {env_index} rejected the level {level!r}: {cause}")
-        self.env_index, self.level, self.cause = env_index, dict(level), str(cause)
+    def __init__(self, env_index: int, options: dict, cause: Exception) -> None:
+        super().__init__(f"env {env_index} rejected the reset options {options!r}: {cause}")
+        self.env_index, self.options, self.cause = env_index, dict(options), str(cause)
 
 
 def _generator(state: dict[str, Any]) -> np.random.Generator:
@@ -75,11 +76,11 @@ def _is_number(v: Any) -> bool:
     )
 
 
-def whole_level(level: dict[str, Any], previous: Iterable[str]) -> dict[str, Any]:
-    """The reset options that make ``level`` the env's whole level after one that set the ``previous``
-    keys: those ``level`` lacks are passed as None (a climb env keeps every option until told otherwise;
-    None is its own value)."""
-    return {**dict.fromkeys(sorted(set(previous) - level.keys())), **level}
+def whole_reset_options(options: dict[str, Any], previous: Iterable[str]) -> dict[str, Any]:
+    """What to pass to ``reset`` so that ``options`` replace the env's earlier options (which set the
+    ``previous`` keys) instead of adding to them: each previous key that ``options`` lacks is passed as
+    None (an env that keeps every option from reset to reset takes None as its own value)."""
+    return {**dict.fromkeys(sorted(set(previous) - options.keys())), **options}
 
 
 class Collector:
@@ -144,9 +145,9 @@ class Collector:
         self._needs_reset = [True] * self.num_envs
         self._obs = np.zeros((self.num_envs, self.obs_dim), np.float32)
         self._ep: list[dict[str, float]] = [{} for _ in range(self.num_envs)]
-        #: the reset options each env's running episode started with (its curriculum level)
-        self._ep_level: list[dict] = [{} for _ in range(self.num_envs)]
-        #: the option keys of the level each env was last reset with (restored to None when a level drops one)
+        #: the reset options each env's running episode started with
+        self._ep_options: list[dict] = [{} for _ in range(self.num_envs)]
+        #: the option keys each env was last reset with (passed as None when the next options drop one)
         self._applied: list[set[str]] = [set() for _ in range(self.num_envs)]
 
     # -- control ------------------------------------------------------------------------------
@@ -156,13 +157,14 @@ class Collector:
         self.policy.load_weights(weights)
 
     def set_reset_options(self, options: dict | list[dict] | None) -> None:
-        """Reset options for every later reset of each env (curriculum levels arrive here).
+        """Reset options for every later reset of each env, in force until changed.
 
         A dict applies to all envs, a list gives one dict per env, None clears them. Running
-        episodes are not interrupted: the options take effect at each env's next reset and stay
-        in force until changed. Each dict is a whole level: an option that the env's previous level set
-        and this one lacks is passed as None (the env's own value; a climb env keeps every option until
-        told otherwise), so a level means the same terrain whichever level the env came from.
+        episodes are not interrupted: the options take effect at each env's next reset. Each dict
+        replaces the env's previous options whole: a key that the previous options set and these lack
+        is passed as None (the env's own value, for an env that keeps every option until told
+        otherwise), so the same options mean the same env whichever options came before
+        (:func:`whole_reset_options`).
         """
         if options is None:
             self._reset_options = [{} for _ in range(self.num_envs)]
@@ -226,8 +228,8 @@ class Collector:
     # -- collection ---------------------------------------------------------------------------
 
     def _reset_env(self, i: int) -> None:
-        level = self._reset_options[i]
-        opts = whole_level(level, self._applied[i]) or None
+        options = self._reset_options[i]
+        opts = whole_reset_options(options, self._applied[i]) or None
         try:
             if self._first_reset[i]:
                 obs, _ = self.envs[i].reset(seed=self.seed + i, options=opts)
@@ -237,12 +239,12 @@ class Collector:
         except (TypeError, ValueError) as err:
             if opts is None:
                 raise
-            raise LevelRejected(i, level, err) from err
-        self._applied[i] = set(level)
+            raise ResetOptionsRejected(i, options, err) from err
+        self._applied[i] = set(options)
         self._obs[i] = np.asarray(obs, np.float32).reshape(-1)
         self._needs_reset[i] = False
         self._ep[i] = {"return": 0.0, "length": 0, "exploratory_steps": 0}
-        self._ep_level[i] = dict(level)
+        self._ep_options[i] = dict(options)
         if self.exploration is not None:
             self.exploration.reset(i)
 
@@ -252,11 +254,11 @@ class Collector:
         Returns:
             batch: :class:`~algos.storage.TransitionBatch` with T = num_steps, N = num_envs.
             episodes: one dict per episode finished during this call: ``return``, ``length``,
-                ``terminated``, ``truncated``, ``unstable``, ``env_index``, ``level`` (the reset
+                ``terminated``, ``truncated``, ``unstable``, ``env_index``, ``reset_options`` (the
                 options the episode started with), ``exploratory_fraction``, every numeric ``info``
                 value at the episode's last step (e.g. ``success``, ``max_height``, ``max_distance``,
-                ``progress``) and, for
-                every ``info`` key starting with ``reward_``, its episode sum as ``<key>_sum``.
+                ``progress``) and, for every ``info`` key starting with ``reward_``, its episode sum
+                as ``<key>_sum``.
         """
         if isinstance(num_steps, bool) or not isinstance(num_steps, int | np.integer) or num_steps < 1:
             raise ValueError(f"num_steps={num_steps!r} must be an integer >= 1")
@@ -340,7 +342,7 @@ class Collector:
                 "truncated": truncated,
                 "unstable": unstable,
                 "env_index": i,
-                "level": dict(self._ep_level[i]),
+                "reset_options": dict(self._ep_options[i]),
                 "exploratory_fraction": float(ep["exploratory_steps"]) / max(length, 1),
             }
         )

@@ -134,6 +134,31 @@ def test_algorithm_names_appear_in_cluster_only_in_the_registry():
     assert not offenders, offenders
 
 
+#: The fields that hold a name the code spells, per node type (a string constant counts when it could be one).
+NAME_FIELDS = {ast.Name: ("id",), ast.Attribute: ("attr",), ast.FunctionDef: ("name",),
+               ast.AsyncFunctionDef: ("name",), ast.ClassDef: ("name",), ast.arg: ("arg",),
+               ast.keyword: ("arg",), ast.alias: ("name", "asname"), ast.Constant: ("value",)}
+
+
+def _identifiers(tree: ast.AST):
+    """``(line, name)`` of every name the code spells: variables, attributes, definitions, arguments,
+    keywords, imports, and string constants that could be one (dict keys such as ``"level"``)."""
+    for node in ast.walk(tree):
+        for field in NAME_FIELDS.get(type(node), ()):
+            value = getattr(node, field)
+            if isinstance(value, str) and value.isidentifier():
+                yield getattr(node, "lineno", 0), value
+
+
+def test_the_algorithms_know_no_levels():
+    """algos/ collects with generic per-env reset options; levels are the curricula's word, and the
+    cluster's worker hands the options on as each episode's ``level``."""
+    offenders = [f"{path.relative_to(REPO)}:{line} {name}" for module, path in MODULES.items()
+                 if module.split(".")[0] == "algos"
+                 for line, name in _identifiers(ast.parse(path.read_text())) if "level" in name.lower()]
+    assert not offenders, offenders
+
+
 def _functions(tree: ast.AST, prefix: str = ""):
     for node in ast.iter_child_nodes(tree):
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):

@@ -18,7 +18,9 @@ Data that travels per call (see ``algos.storage.TransitionBatch`` for the batch 
 ============================  =============================================================================
 ``RolloutWorker.sample(T)``   ``(TransitionBatch with arrays (T, K, ...), meta dict)``; meta carries the
                               weight version used, the worker's incarnation token and pid, env steps
-                              (``T * K``), finished-episode statistics and the unstable-reset delta.
+                              (``T * K``), finished-episode records (``curricula.base.EpisodeRecord``: the
+                              collector's stats with the reset options as ``level`` and a run-wide
+                              ``env_id``) and the unstable-reset delta.
 ``Learner.update(*b)``        batches from W workers are joined along the env axis into (T, W*K, ...);
                               returns the algorithm's metrics plus ``tags.UPDATE_TIME``.
 ``Learner.get_weights()``     ``(version, weights)``: weights is the algorithm's ``policy_weights()``
@@ -39,7 +41,7 @@ import ray
 import torch
 
 from algos import seeding
-from algos.collector import Collector, LevelRejected
+from algos.collector import Collector, ResetOptionsRejected
 from algos.exploration import make_exploration
 from algos.storage import TransitionBatch
 from cluster.errors import LevelRejectedError
@@ -150,9 +152,9 @@ class RolloutWorker:
         first_env = self.worker_index * self.spec.num_envs
         try:
             batch, episodes = self.collector.collect(num_steps)
-        except LevelRejected as err:
+        except ResetOptionsRejected as err:  # the options were this env's curriculum level
             raise LevelRejectedError(
-                f"curriculum: {self.spec.env_id} rejected the level {err.level!r} of env "
+                f"curriculum: {self.spec.env_id} rejected the level {err.options!r} of env "
                 f"{first_env + err.env_index} (worker {self.worker_index}): {err.cause}") from None
         unstable_total = int(self.collector.unstable_resets)
         meta = {
@@ -161,7 +163,7 @@ class RolloutWorker:
             "pid": os.getpid(),
             "weights_version": self.weights_version,
             "steps": int(num_steps * self.spec.num_envs),
-            "episodes": [dict(_plain(e), env_id=first_env + int(e["env_index"])) for e in episodes],
+            "episodes": [_episode_record(e, first_env + int(e["env_index"])) for e in episodes],
             "unstable_resets": unstable_total - self._reported_unstable,
             "sample_time": time.perf_counter() - t0,
             "cpu_time": time.process_time() - cpu0,  # the process's CPU (cluster.runtime.perf): sampling, Ray
@@ -412,11 +414,15 @@ def _numbers(metrics: dict | None) -> dict[str, float]:
     return {k: float(v) for k, v in dict(metrics or {}).items() if _is_number(v)}
 
 
-def _plain(d: dict) -> dict:
-    """Episode-stat dict with numpy scalars turned into Python numbers (cheap to ship, safe to checkpoint)."""
+def _episode_record(d: dict, env_id: int) -> dict:
+    """A collector's episode-stat dict as the driver and the curricula read it
+    (``curricula.base.EpisodeRecord``): numpy scalars turned into Python numbers (cheap to ship, safe to
+    checkpoint), the ``reset_options`` the episode started with as its ``level``, and its env's
+    run-wide ``env_id``."""
     out = {}
     for k, v in d.items():
         if isinstance(v, np.generic):
             v = v.item()
-        out[k] = v
+        out["level" if k == "reset_options" else k] = v
+    out["env_id"] = env_id
     return out

@@ -24,7 +24,7 @@ import torch
 import climb  # noqa: F401  (registers the climb/... ids in every process that builds an env)
 from algos import seeding
 from algos.base import Algorithm, WorkerPolicy
-from algos.collector import whole_level
+from algos.collector import whole_reset_options
 from algos.exploration import make_exploration
 from cluster.config import registry
 from cluster.config.sections import EnvConfig, ExperimentConfig
@@ -115,7 +115,7 @@ def check_levels(cfg: ExperimentConfig, env: gymnasium.Env, curriculum: Curricul
     previous: set[str] = set()
     for level in curriculum.all_levels():
         try:
-            env.reset(seed=cfg.train.seed, options=whole_level(level, previous) or None)
+            env.reset(seed=cfg.train.seed, options=whole_reset_options(level, previous) or None)
             previous = set(level)
         except (TypeError, ValueError) as err:
             raise ConfigError(f"curriculum.{cfg.curriculum.kind}: {cfg.env.id} rejected the level {level!r}: "

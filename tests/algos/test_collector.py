@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from algos.collector import Collector
+from algos.collector import Collector, ResetOptionsRejected
 from algos.config import NetConfig
 from algos.networks import build_deterministic_actor, build_gaussian_policy
 from algos.normalizer import RunningMeanStd
@@ -27,25 +27,29 @@ def _pendulum(max_steps: int = 7):
 
 
 class OptionsEnv(gym.Env):
-    """Counts steps; observation = [reset option "level", step index]; episode of 3 steps."""
+    """Counts steps; observation = [reset option "mark", step index]; episode of 3 steps. Any other reset
+    option is refused (ValueError)."""
 
     observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
 
     def __init__(self):
-        self.level, self.t, self.seeds = 0.0, 0, []
+        self.mark, self.t, self.seeds = 0.0, 0, []
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.seeds.append(seed)
-        level = (options or {}).get("level")  # None (or absent): the env's own level
-        self.level = -1.0 if level is None else float(level)
+        unknown = sorted(set(options or {}) - {"mark"})
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}")
+        mark = (options or {}).get("mark")  # None (or absent): the env's own mark
+        self.mark = -1.0 if mark is None else float(mark)
         self.t = 0
-        return np.array([self.level, 0.0], np.float32), {}
+        return np.array([self.mark, 0.0], np.float32), {}
 
     def step(self, action):
         self.t += 1
-        obs = np.array([self.level, self.t], np.float32)
+        obs = np.array([self.mark, self.t], np.float32)
         info = {"max_height": 10.0 * self.t, "reward_up": 0.5, "note": "text is not a metric"}
         return obs, 1.0, False, self.t >= 3, info
 
@@ -157,13 +161,15 @@ def test_reset_options_seeds_info_metrics_and_reward_sums():
         build_deterministic_actor(2, env.action_space.low, env.action_space.high, NetConfig((8,)))
     )
     col = Collector([OptionsEnv, OptionsEnv], pol, seed=40)
-    col.set_reset_options({"level": 1.0})
+    col.set_reset_options({"mark": 1.0})
     batch, eps = col.collect(4)  # episode of 3 steps, then a new one starts at t = 3
     assert np.all(batch.obs[:3, :, 0] == 1.0)
-    col.set_reset_options([{"level": 2.0}, {"level": 3.0}])  # running episodes are not cut
+    col.set_reset_options([{"mark": 2.0}, {"mark": 3.0}])  # running episodes are not cut
     batch, eps2 = col.collect(5)
     assert np.all(batch.obs[:2, :, 0] == 1.0)
     assert np.all(batch.obs[2:, 0, 0] == 2.0) and np.all(batch.obs[2:, 1, 0] == 3.0)
+    # each episode reports the options it started with, not the ones set while it ran
+    assert [ep["reset_options"]["mark"] for ep in eps2] == [1.0, 1.0, 2.0, 3.0]
     assert col.envs[0].seeds[:2] == [40, None] and col.envs[1].seeds[0] == 41  # seeds at first reset only
     e = eps[0]
     assert e["max_height"] == 30.0 and e["reward_up_sum"] == pytest.approx(1.5)
@@ -173,6 +179,24 @@ def test_reset_options_seeds_info_metrics_and_reward_sums():
     col.set_reset_options(None)
     batch, _ = col.collect(6)
     assert np.any(batch.obs[:, 0, 0] == -1.0)  # cleared options reach the env
+
+
+def test_refused_reset_options_name_the_env_and_the_options():
+    env = OptionsEnv()
+    pol = DeterministicActorPolicy(
+        build_deterministic_actor(2, env.action_space.low, env.action_space.high, NetConfig((8,)))
+    )
+    col = Collector([OptionsEnv, OptionsEnv], pol, seed=0)
+    col.set_reset_options([{"mark": 1.0}, {"colour": "red"}])
+    with pytest.raises(ResetOptionsRejected) as info:
+        col.collect(1)
+    err = info.value
+    assert isinstance(err, ValueError) and (err.env_index, err.options) == (1, {"colour": "red"})
+    assert err.cause == "unknown reset options ['colour']"
+    assert str(err) == "env 1 rejected the reset options {'colour': 'red'}: unknown reset options ['colour']"
+    col.set_reset_options(None)  # env 1 is still to be reset: now with no options at all
+    _, eps = col.collect(3)
+    assert [ep["reset_options"] for ep in eps] == [{"mark": 1.0}, {}]
 
 
 def test_nonfinite_physics_is_reset_counted_and_never_stored():
@@ -273,9 +297,9 @@ def test_listed_step_exceptions_count_as_unstable_others_propagate():
         Collector([RaisingEnv], pol, seed=0).collect(4)
 
 
-def test_a_level_is_whole_on_the_climb_env_whatever_level_the_env_came_from():
-    """Levels that set different options (a groove-depth rung among plain slopes): an env that ran the deep
-    rung and is then sent a plain slope gets that slope's own grooves, not the rung's depth kept (the climb
+def test_reset_options_replace_the_previous_ones_whole_on_the_climb_env():
+    """Options that set different keys (a groove depth among plain slopes): an env that ran the deep grooves
+    and is then sent a plain slope gets that slope's own grooves, not the earlier depth kept (the climb
     env keeps every reset option until told otherwise); and a course switch is undone the same way."""
     import climb  # noqa: F401 (registers the envs)
 
@@ -293,10 +317,10 @@ def test_a_level_is_whole_on_the_climb_env_whatever_level_the_env_came_from():
 
     col.set_reset_options([{"slope_deg": 33.0, "groove_depth": 0.2}])
     _, eps = col.collect(2)
-    assert grooves() == [(33.0, 0.2)] and eps[0]["level"] == {"slope_deg": 33.0, "groove_depth": 0.2}
+    assert grooves() == [(33.0, 0.2)] and eps[0]["reset_options"] == {"slope_deg": 33.0, "groove_depth": 0.2}
     col.set_reset_options([{"slope_deg": 30.0}])
     _, eps = col.collect(2)
-    assert grooves() == [(30.0, 0.1)] and eps[0]["level"] == {"slope_deg": 30.0}  # the preset depth
+    assert grooves() == [(30.0, 0.1)] and eps[0]["reset_options"] == {"slope_deg": 30.0}  # the preset depth
     col.set_reset_options([{"course": "steps-small"}])
     col.collect(2)
     assert u.course.name == "steps-small"
