@@ -102,10 +102,12 @@ class WorkersConfig:
     """Ray ``max_restarts`` of each worker actor: a worker process that dies is restarted this many
     times (then the run fails). -1 means unlimited. A worker whose node is lost is restarted the same
     way, on a node that has room."""
-    recovery_timeout_s: float = 120.0
+    recovery_timeout_s: float = 30.0
     """How long the driver waits for a restarted worker to answer (its constructor builds its envs; a worker
-    whose node is gone waits for room on another) before the run stops with a checkpoint; it logs the time
-    left every 15 s meanwhile. In [1, 86400]."""
+    whose node is gone waits for room on another), logging the time left every 15 s. After that the run goes
+    on with the other workers (fewer envs and steps per iteration, as many steps per env; said in the log
+    and in ``workers/alive``) and takes the worker back once Ray has restarted it (when a node has room
+    again); with no other worker left it stops with a checkpoint. In [1, 86400]."""
     placement: str = "spread"
     """Where Ray puts the worker actors: ``spread`` (Ray's ``SPREAD`` strategy: over all the nodes that
     have room, in turn) or ``default`` (Ray's default: the driver's node first, others when it is busy).

@@ -60,8 +60,9 @@ class RayBackend:
     def get(self, ref: Any, timeout: float | None = None) -> Any:
         return self.ray.get(ref, timeout=timeout)
 
-    def wait(self, refs: Sequence[Any], num_returns: int = 1) -> tuple[list, list]:
-        return self.ray.wait(list(refs), num_returns=num_returns)
+    def wait(self, refs: Sequence[Any], num_returns: int = 1,
+             timeout: float | None = None) -> tuple[list, list]:
+        return self.ray.wait(list(refs), num_returns=num_returns, timeout=timeout)
 
     def put(self, value: Any) -> Any:
         return self.ray.put(value)
@@ -189,7 +190,8 @@ class InlineBackend:
             return [_resolve(r) for r in ref]
         return _resolve(ref)
 
-    def wait(self, refs: Sequence[Any], num_returns: int = 1) -> tuple[list, list]:
+    def wait(self, refs: Sequence[Any], num_returns: int = 1,
+             timeout: float | None = None) -> tuple[list, list]:
         refs = list(refs)
         return refs[:num_returns], refs[num_returns:]
 

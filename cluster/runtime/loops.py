@@ -29,7 +29,10 @@ one finished chunk::
 Step accounting: only accepted batches count (the pool drops a batch from a worker that died or
 restarted, re-synchronises it, and the loop asks again). The synchronous loop therefore ends at
 ``ceil(total / steps_per_iteration) * steps_per_iteration`` steps and the asynchronous one at the first
-multiple of ``chunk_steps * envs_per_worker`` that reaches the total, with or without faults.
+multiple of ``chunk_steps * envs_per_worker`` that reaches the total, with or without restarts. While a
+worker is away (its restart outlasted ``workers.recovery_timeout_s``: ``cluster.runtime.pool``), the
+loops go on with the others: a synchronous iteration then has its envs' share of steps fewer (the run takes
+more iterations to reach the total, and may end past it by less than an iteration).
 """
 
 from __future__ import annotations
@@ -107,7 +110,8 @@ class SyncLoop:
     def _collect(self, version: int) -> list[tuple[Any, dict]]:
         """``(batch_ref, meta)`` of one accepted sample per worker, in worker order."""
         run, pool = self.run, self.run.pool
-        pending = {i: pool.submit(i, self.steps_per_env) for i in range(len(pool))}
+        pool.readmit_returned()  # after set_weights: one that is back has the current weights
+        pending = {i: pool.submit(i, self.steps_per_env) for i in pool.active()}
         accepted: dict[int, tuple[Any, dict]] = {}
         while pending:
             by_meta = {meta_ref: i for i, (_, meta_ref) in pending.items()}
@@ -115,8 +119,9 @@ class SyncLoop:
             i = by_meta[ready[0]]
             batch_ref, meta_ref = pending.pop(i)
             meta = pool.fetch_meta(i, meta_ref, expect_version=version)
-            if meta is None:  # dropped: the worker was re-synchronised; ask again
-                pending[i] = pool.submit(i, self.steps_per_env)
+            if meta is None:  # dropped: the worker was re-synchronised (ask again) or is away
+                if pool.is_active(i):
+                    pending[i] = pool.submit(i, self.steps_per_env)
                 continue
             accepted[i] = (batch_ref, meta)
             run.show_progress(sum(m["steps"] for _, m in accepted.values()))
@@ -183,12 +188,15 @@ class AsyncLoop:
     def step(self) -> None:
         """Hand the first finished chunk to the learner, keep its worker busy, log at iteration ends."""
         run = self.run
+        for i in run.pool.readmit_returned():  # back (with the latest weights) from a long restart
+            self._submit(i)
         ready, _ = run.backend.wait(list(self.in_flight), num_returns=1)
         i, batch_ref = self.in_flight.pop(ready[0])
         meta = run.pool.fetch_meta(i, ready[0])
-        if meta is None:  # lost or stale chunk: not counted, ask again
+        if meta is None:  # lost or stale chunk: not counted, ask again (unless the worker is away)
             self.committed -= self.chunk_total
-            self._submit(i)
+            if run.pool.is_active(i):
+                self._submit(i)
             return
         self.chunks_of[i] += 1
         if self.chunks_of[i] % run.cfg.train.weight_sync_every == 0:

@@ -12,7 +12,13 @@ backend (``cluster.runtime.backend``: Ray, or in-process), and is the only place
 
 A worker whose node is lost fails the same way (``RayActorError``) and Ray restarts it on a node that has
 room (``workers.placement``: Ray's ``SPREAD`` strategy by default), so the same re-synchronisation covers
-it. Its batches that were already accepted lived in that node's object store: an accepted batch of a
+it. When no node has room, the restart stays pending: after ``workers.recovery_timeout_s`` the pool goes on
+without that worker (it is *away*: :meth:`WorkerPool.active` leaves it out, so an iteration has fewer envs
+and fewer steps, the same steps per env) and takes it back, re-synchronised, as soon as Ray has restarted
+it (:meth:`WorkerPool.readmit_returned`, called by the loops before they submit). Only when no worker is
+left does the run stop (``WorkersLostError``, and the driver checkpoints).
+
+The batches a lost worker had already delivered lived in its node's object store: an accepted batch of a
 worker on another node than the learner's is handed at once to ``keep_batch`` (the run sends it to
 ``Learner.prefetch``, which copies it onto the learner's node while the other workers still sample).
 """
@@ -55,6 +61,8 @@ class _Slot:
     #: restart has to make up for)
     steps_since_state: int = 0
     episodes_since_state: collections.Counter = field(default_factory=collections.Counter)
+    #: while the worker is away (its restart outlasted ``recovery_timeout_s``): its pending ``info`` call
+    away_ref: Any = None
 
     def set_state(self, state: dict | None) -> None:
         self.state, self.steps_since_state, self.episodes_since_state = state, 0, collections.Counter()
@@ -139,13 +147,20 @@ class WorkerPool:
 
     def describe(self) -> list[dict]:
         return [{"index": s.index, "pid": s.pid, "incarnation": s.incarnation, "hostname": s.hostname,
-                 "node_id": s.node_id} for s in self.slots]
+                 "node_id": s.node_id, "away": s.away_ref is not None} for s in self.slots]
+
+    def active(self) -> list[int]:
+        """The workers that take part in sampling now: all but those away (see the module docstring)."""
+        return [s.index for s in self.slots if s.away_ref is None]
+
+    def is_active(self, i: int) -> bool:
+        return self.slots[i].away_ref is None
 
     # -- broadcast --------------------------------------------------------------------------------
     def set_weights(self, weights_ref, version_ref, indices=None) -> None:
         """Send one weights object (by reference: it is stored once) to the given workers (default all)."""
         self.weights_ref, self.version_ref = weights_ref, version_ref
-        for i in range(len(self.slots)) if indices is None else indices:
+        for i in self.active() if indices is None else indices:
             self.slots[i].actor.set_weights.remote(weights_ref, version_ref)
 
     def set_levels(self, levels: list[dict]) -> None:
@@ -154,8 +169,8 @@ class WorkerPool:
         if per_worker == self.levels:
             return
         self.levels = per_worker
-        for slot, lv in zip(self.slots, per_worker, strict=True):
-            slot.actor.set_levels.remote(lv)
+        for i in self.active():  # one away gets its levels when it is back (resync)
+            self.slots[i].actor.set_levels.remote(per_worker[i])
 
     # -- sampling ---------------------------------------------------------------------------------
     def submit(self, i: int, num_steps: int):
@@ -204,15 +219,26 @@ class WorkerPool:
         return meta
 
     def recover(self, i: int) -> None:
-        """Wait for worker i's restart (Ray re-runs its constructor), count it, re-send weights and levels."""
-        slot = self.slots[i]
+        """Wait for worker i's restart (Ray re-runs its constructor), count it, re-send weights and levels.
+
+        A restart that takes longer than ``recovery_timeout_s`` (no node has room for it) leaves the worker
+        away: the run goes on with the others (:meth:`readmit_returned` takes it back later), or stops with
+        ``WorkersLostError`` when it was the last one.
+        """
+        info = self._await_return(i, self.slots[i].actor.info.remote())
+        if info is None:
+            self._leave_away(i)
+        else:
+            self._readmit(i, info)
+
+    def _await_return(self, i: int, ref: Any) -> dict | None:
+        """Worker i's ``info`` once it answers ``ref``, or None after ``recovery_timeout_s`` (the time left
+        logged every :data:`RECOVERY_LOG_EVERY_S` meanwhile); the call still pending is then
+        ``slots[i].away_ref``."""
         exc = self.backend.exceptions
         limit = self.recovery_timeout_s
         start = time.monotonic()
         deadline, next_log = start + limit, start + RECOVERY_LOG_EVERY_S
-        lost = WorkersLostError(f"rollout worker {i} did not come back within {limit:.0f} s "
-                                "(workers.recovery_timeout_s)")
-        ref = slot.actor.info.remote()
         while True:
             now = time.monotonic()
             if now >= next_log:
@@ -220,21 +246,64 @@ class WorkerPool:
                             "(workers.recovery_timeout_s)", i, max(0.0, deadline - now), limit)
                 next_log += RECOVERY_LOG_EVERY_S
             if now >= deadline:
-                raise lost
+                self.slots[i].away_ref = ref
+                return None
             try:
-                info = self.backend.get(ref, timeout=max(0.5, min(next_log, deadline) - now))
-                break
+                return self.backend.get(ref, timeout=max(0.5, min(next_log, deadline) - now))
             except exc.ActorUnavailableError:
                 # "temporarily unavailable: the actor is restarting": ask again until it is back.
                 time.sleep(0.2)
-                ref = slot.actor.info.remote()
+                ref = self.slots[i].actor.info.remote()
             except exc.RayActorError as err:
-                raise WorkersLostError(
-                    f"rollout worker {i} died and could not be restarted (workers.max_restarts exhausted or "
-                    f"its node is gone): {' '.join(str(err).split())[:300]}"
-                ) from None
+                raise self._gone(i, err) from None
             except exc.GetTimeoutError:
                 continue  # still pending (e.g. no node has room yet): keep the same call, say the time left
+
+    def _gone(self, i: int, err: BaseException) -> WorkersLostError:
+        return WorkersLostError(
+            f"rollout worker {i} died and could not be restarted (workers.max_restarts exhausted or "
+            f"its node is gone): {' '.join(str(err).split())[:300]}"
+        )
+
+    def _leave_away(self, i: int) -> None:
+        limit, active = self.recovery_timeout_s, self.active()
+        if not active:
+            raise WorkersLostError(f"rollout worker {i} did not come back within {limit:.0f} s "
+                                   "(workers.recovery_timeout_s), and no other worker is left")
+        k, n = self.k, len(self.slots)
+        log.warning("rollout worker %d did not come back within %.0f s (workers.recovery_timeout_s): the run "
+                    "goes on with %d of %d workers (%d of %d envs: fewer steps per iteration, as many per "
+                    "env) and takes it back once Ray has restarted it", i, limit, len(active), n,
+                    len(active) * k, n * k)
+        self._changed()
+
+    def readmit_returned(self) -> list[int]:
+        """Take back every away worker whose restart has finished (re-synchronised); their indices."""
+        exc, back = self.backend.exceptions, []
+        for slot in self.slots:
+            if slot.away_ref is None:
+                continue
+            ready, _ = self.backend.wait([slot.away_ref], num_returns=1, timeout=0)
+            if not ready:
+                continue
+            try:
+                info = self.backend.get(slot.away_ref)
+            except exc.ActorUnavailableError:
+                slot.away_ref = slot.actor.info.remote()
+                continue
+            except exc.RayActorError as err:
+                raise self._gone(slot.index, err) from None
+            slot.away_ref = None
+            self._readmit(slot.index, info)
+            log.warning("rollout worker %d is back (pid %s on %s): the run has %d of %d workers", slot.index,
+                        slot.pid, slot.hostname, len(self.active()), len(self.slots))
+            back.append(slot.index)
+        return back
+
+    def _readmit(self, i: int, info: dict) -> None:
+        """Worker i answered after a failure: a new incarnation gets its state back; either is
+        re-synchronised."""
+        slot = self.slots[i]
         if info["incarnation"] != slot.incarnation:
             self.restarts += 1
             slot.restarts += 1
@@ -255,8 +324,11 @@ class WorkerPool:
 
     # -- checkpoint -------------------------------------------------------------------------------
     def get_states(self) -> list[dict | None]:
-        out = []
+        out: list[dict | None] = []
         for slot in self.slots:
+            if slot.away_ref is not None:  # restarting: its state is saved as lost (shifted seeds on resume)
+                out.append(None)
+                continue
             try:
                 state = self.backend.get(slot.actor.get_state.remote(), timeout=120)
             except (self.backend.exceptions.RayActorError, self.backend.exceptions.GetTimeoutError):

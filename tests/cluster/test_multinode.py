@@ -10,6 +10,8 @@ and train the default experiment shrunk to a few thousand env steps:
   head node and the run ends with the same step count, iterations, updates and curriculum state as the
   undisturbed run of the same seed (the restarted worker draws fresh random streams, so its episodes, the
   returns and the weights differ);
+* a worker whose restart no node has room for is left out after ``workers.recovery_timeout_s`` (the run
+  goes on with the other) and comes back when a node with room joins;
 * the learner goes to the driver's node although another node is idler (Ray's default would pick that one);
 * a batch accepted from a worker on another node reaches the learner although that node is lost right
   after (``Learner.prefetch``), while one that was not handed over is reported as lost;
@@ -231,6 +233,56 @@ def test_a_lost_node_s_worker_comes_back_on_the_other_and_nothing_is_lost(cluste
     level = tags.CURRICULUM_LEVEL_MEAN
     assert read_scalars(run_dir)[level] == read_scalars(ref_dir)[level]
     assert read_scalars(run_dir)[tags.WORKERS_RESTARTS][-1] == (TOTAL, 1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_worker_no_node_has_room_for_is_left_out_until_a_node_joins(cluster, tmp_path, caplog):
+    """Shrink, then grow: each worker needs a `far` resource, one per node. The node of one is lost and no
+    node has room for its restart: after workers.recovery_timeout_s the run goes on with the other (half
+    the envs per iteration), then a new node joins, the worker comes back on it and the run ends at its
+    total, nothing lost."""
+    import logging
+
+    import ray
+
+    nodes = [cluster.add_node(num_cpus=1, resources={"far": 1}) for _ in range(2)]
+    joined = []
+    cfg = tiny_climb("workers.resources={far: 1}", "workers.recovery_timeout_s=2")
+
+    def on_iteration(run):
+        if run.counters.iteration == 1:  # lose the node of one worker; none has room for its restart
+            lost = next(n for n in nodes if n.node_id == run.pool.slots[1].node_id)
+            cluster.remove_node(lost, allow_graceful=False)
+            nodes.remove(lost)
+        elif not run.pool.is_active(1) and not joined:  # grow: a node with room joins
+            joined.append(cluster.add_node(num_cpus=1, resources={"far": 1}))
+            wait_for(lambda: _answers(ray, run.pool.slots[1].actor), what="the worker's restart")
+
+    try:
+        with caplog.at_level(logging.WARNING, logger="cluster.runtime.pool"):
+            result = train(cfg, tmp_path, progress=False, on_iteration=on_iteration)
+    finally:
+        for node in nodes + joined:
+            cluster.remove_node(node)
+    alive = [v for _, v in read_scalars(tmp_path)[tags.WORKERS_ALIVE]]
+    assert alive[0] == 2 and 1 in alive and alive[-1] == 2, alive
+    assert TOTAL <= result["total_steps"] < TOTAL + ITERATION and result["worker_restarts"] == 1
+    assert result["iterations"] == len(alive) > 4
+    assert "rollout worker 1 did not come back within 2 s" in caplog.text
+    assert "the run goes on with 1 of 2 workers (1 of 2 envs" in caplog.text
+    assert "rollout worker 1 is back" in caplog.text
+    info = workers_file(tmp_path)
+    assert info["workers"][1]["node_id"] == joined[0].node_id and not info["workers"][1]["away"]
+    assert load_checkpoint(tmp_path)["counters"]["total_steps"] == result["total_steps"]
+
+
+def _answers(ray, actor) -> bool:
+    try:
+        ray.get(actor.info.remote(), timeout=5)
+        return True
+    except (ray.exceptions.ActorUnavailableError, ray.exceptions.GetTimeoutError):
+        return False
 
 
 @pytest.mark.slow
