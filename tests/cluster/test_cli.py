@@ -147,12 +147,12 @@ def test_a_config_error_is_reported_before_torch_mujoco_or_ray_load(tmp_path):
     """The check that finds a misspelt key comes first: the process that reports it never imported the
     heavy libraries (seconds of imports), so the error comes at once."""
     script = ("import sys; from cluster.commands import cli; code = cli.main(['train', 'default', '--set', "
-              "'algo.max_kll=0.1']); heavy = sorted(m for m in ('torch', 'ray', 'mujoco') "
+              "'algo.clip_rnge=0.1']); heavy = sorted(m for m in ('torch', 'ray', 'mujoco') "
               "if m in sys.modules); print(code, heavy)")
     proc = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert proc.stdout.split("\n")[-2] == "2 []", proc.stdout + proc.stderr
-    assert "algo.max_kll: unknown key (did you mean 'max_kl'?)" in proc.stderr
+    assert "algo.clip_rnge: unknown key (did you mean 'clip_range'?)" in proc.stderr
 
 
 def test_train_resume_from_a_corrupted_checkpoint_fails_before_ray(capsys, tmp_path, no_training):
