@@ -55,6 +55,9 @@ services:
     <<: *ray-node
     command: [ray, start, --address=ray-head:6379, --block, "--num-cpus=${CLIMB_WORKER_CPUS:-2}"]
     depends_on: [ray-head]
+    # a worker container that exits (a crash, OOM, its raylet killed) starts again and rejoins the cluster;
+    # a run that lost its workers went on with the others and takes them back on the new node
+    restart: unless-stopped
     deploy:
       replicas: 1                            # more: up --scale ray-worker=N
 
