@@ -1,23 +1,23 @@
 """A/B of the end-to-end benchmark: this working tree against an earlier commit, interleaved.
 
-Runs ``benchmarks/end_to_end.py`` alternately from a git worktree at ``--base`` and from this tree
+Runs ``benchmarks.end_to_end`` alternately from a git worktree at ``--base`` and from this tree
 (base, this, base, this, ...), each invocation measuring our driver against SB3 in the same minutes,
 and compares the *ratios* (ours / SB3) of the two code versions: the host's speed drifts between
 invocations, the ratio within one invocation much less. Writes ``benchmarks/results/ab_end_to_end.md``.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ab_end_to_end.py --base 76c0fd7 --rounds 2 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.ab_end_to_end --base 76c0fd7 --rounds 2 \\
         -- --ddpg-threads 1 --trpo-repeats 3 --ddpg-repeats 2
 
-Everything after ``--`` goes to end_to_end.py unchanged. Each side runs from a git worktree at a fixed
+Everything after ``--`` goes to end_to_end unchanged. Each side runs from a git worktree at a fixed
 commit (``--base``; ``--head``, default this tree's HEAD), so that editing this tree meanwhile does not
 change what is measured; the worktrees (``../ab-<commit>``) are created when missing and reused. Both
-sides use this tree's venv with ``PYTHONPATH`` pointing at their worktree (Ray's workers inherit it).
+sides use this tree's venv, run from their worktree with ``PYTHONPATH`` pointing at it (Ray's workers
+inherit it): ``python -m benchmarks.end_to_end``, or ``python benchmarks/end_to_end.py`` for a commit from
+before benchmarks/ was a package.
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import os
 import shlex
 import statistics
@@ -26,10 +26,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from machine import machine, write_report  # noqa: E402  (benchmarks/machine.py)
+from benchmarks.report import ROOT, header, parser, write_report
 
 
 def parse_ratios(report: str) -> dict[str, tuple[float, float, float]]:
@@ -44,7 +41,11 @@ def parse_ratios(report: str) -> dict[str, tuple[float, float, float]]:
 
 def run_side(tree: Path, extra: list[str], out: Path) -> dict[str, tuple[float, float, float]]:
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(tree))
-    cmd = [sys.executable, str(tree / "benchmarks" / "end_to_end.py"), *extra, "--out", str(out)]
+    if (tree / "benchmarks" / "__init__.py").is_file():
+        script = ["-m", "benchmarks.end_to_end"]
+    else:  # a commit from before benchmarks/ was a package: its scripts run by path
+        script = [str(tree / "benchmarks" / "end_to_end.py")]
+    cmd = [sys.executable, *script, *extra, "--out", str(out)]
     subprocess.run(cmd, cwd=tree, env=env, check=True)
     return parse_ratios(out.read_text())
 
@@ -65,11 +66,10 @@ def _worktree(rev: str) -> Path:
 def main() -> None:
     argv = sys.argv[1:]
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, out="ab_end_to_end.md")
     ap.add_argument("--base", required=True, help="commit to compare against")
     ap.add_argument("--head", default="HEAD", help="commit measured as 'this' (default: HEAD)")
     ap.add_argument("--rounds", type=int, default=2, help="base/this pairs")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "ab_end_to_end.md"))
     args = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     base_rev, this_rev = _short(args.base), _short(args.head)
     base_tree, this_tree = _worktree(base_rev), _worktree(this_rev)
@@ -79,17 +79,11 @@ def main() -> None:
             for side, tree in (("base", base_tree), ("this", this_tree)):
                 results[side].append(run_side(tree, extra, Path(tmp) / f"{side}_{r}.md"))
                 print(side, r, results[side][-1], flush=True)
-    info = machine()
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ab_end_to_end.py " + shlex.join(sys.argv[1:])
-    lines = [
-        "# A/B: end-to-end speed of this code against an earlier commit",
-        "",
-        f"Command: `{command}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={info['nproc']}, "
-        f"CPU: {info['cpu']}; Python {info['python']}, torch {info['torch']}.",
+    lines = header("A/B: end-to-end speed of this code against an earlier commit", __file__,
+                   env=("OMP_NUM_THREADS",))
+    lines += [
         f"Base: `{base_rev}`; this: `{this_rev}`. "
-        f"{args.rounds} rounds, each running `benchmarks/end_to_end.py {shlex.join(extra)}` on the base, "
+        f"{args.rounds} rounds, each running `benchmarks.end_to_end {shlex.join(extra)}` on the base, "
         "then on this code. Each cell is our driver's ratio against SB3 measured in that same invocation "
         "(ratio of medians / median per-pair ratio), and our env steps/s.",
         "",

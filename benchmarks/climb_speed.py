@@ -21,7 +21,7 @@ one run:
 its first and last 20% of iterations (from its event files): a long run as fast as a short one at the same
 level shows a ratio near 1.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/climb_speed.py \\
+    OMP_NUM_THREADS=1 python -m benchmarks.climb_speed \\
         benchmarks/results/grooved_headline/curriculum_coarse_resumed/checkpoints/ckpt_001108.pt \\
         --levels 0 25 36 --iterations 8 --out benchmarks/results/climb_speed.md
 
@@ -31,12 +31,9 @@ the iteration's CPU seconds; the evaluation <= 5% of the wall time.
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import json
 import multiprocessing as mp
 import os
-import shlex
 import statistics
 import subprocess
 import sys
@@ -46,13 +43,8 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-for _p in (str(ROOT), str(HERE)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import ROOT, header, parser, write_report  # noqa: E402
 
 GOAL_RATIO, GOAL_LEARNER, GOAL_EVAL = 0.85, 0.10, 0.05
 
@@ -190,17 +182,14 @@ def drift(run_dir: str, band: float = 5.0) -> list[tuple[float, float, float, in
 
 # ------------------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = parser(__doc__, out="climb_speed.md")
     p.add_argument("checkpoint", help="a committed climbing checkpoint (its run folder has config.yaml)")
     p.add_argument("--levels", type=float, nargs="+", default=[0.0, 25.0, 36.0], help="slopes (degrees)")
     p.add_argument("--iterations", type=int, default=8, help="iterations of each resumed run")
     p.add_argument("--ceiling-steps", type=int, default=2000, help="steps per env of each ceiling process")
     p.add_argument("--eval-every", type=int, default=4, help="eval_every of the evaluation arm (0: no arm)")
     p.add_argument("--drift", action="append", default=[], metavar="RUN", help="a long run's folder")
-    p.add_argument("--out", default=str(HERE / "results" / "climb_speed.md"))
     args = p.parse_args(argv)
-    command = "OMP_NUM_THREADS=1 python benchmarks/climb_speed.py " + shlex.join(
-        argv if argv is not None else sys.argv[1:])
     from cluster.runtime.evaluate import load_policy
 
     cfg, _, state = load_policy(args.checkpoint)
@@ -219,19 +208,15 @@ def main(argv: list[str] | None = None) -> int:
         o = ours(args.checkpoint, cfg, done, level, args.iterations, args.eval_every)
         rows.append((slope, level, c, o, args.eval_every))
     write_report(args.out, report(args, cfg, rows, [(r, drift(r)) for r in args.drift], before, machine(),
-                                  command))
+                                  argv))
     return 0
 
 
-def report(args, cfg, rows, drifts, before, after, command) -> list[str]:
+def report(args, cfg, rows, drifts, before, after, argv) -> list[str]:
     w = cfg.workers
-    lines = [
-        "# The climb's speed against its own env driven by the trained policy",
-        "",
-        f"Command: `{command}`",
-        f"Machine: {before['cpu']}, {before['nproc']} CPUs; Python {before['python']}, torch "
-        f"{before['torch']}; load before {fmt_load(before)}, after {fmt_load(after)}; "
-        f"{dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC",
+    lines = header("The climb's speed against its own env driven by the trained policy", __file__, argv,
+                   env=("OMP_NUM_THREADS",), packages=("mujoco",), before=before, after=after)
+    lines += [
         f"Checkpoint: `{args.checkpoint}`; {w.num_workers} workers x {w.envs_per_worker} envs, "
         f"{cfg.train.steps_per_iteration} steps per iteration; {args.iterations} iterations per resumed run "
         f"(the first left out of the medians), {args.ceiling_steps} steps per env per ceiling process.",

@@ -21,17 +21,14 @@ Actor start-up and one warm-up round are excluded. Each configuration is measure
 interleaved (plain, x1, x2, plain, ...) so a load spike from other processes on a shared machine hits all
 of them, and the median is reported. The script writes ``benchmarks/results/collection_speed.md`` itself.
 
-    .venv/bin/python benchmarks/collection_speed.py            # defaults: climb/AntSlope-v0, 4 envs
+    python -m benchmarks.collection_speed            # defaults: climb/AntSlope-v0, 4 envs
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
+import multiprocessing as mp
 import os
-import shlex
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -39,15 +36,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
-
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.trpo import TRPO  # noqa: E402
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import header, parser, write_report  # noqa: E402
 from cluster.runtime.actors import remote_worker_class  # noqa: E402
 from cluster.runtime.factory import EnvFactory, WorkerSpec, env_spaces, make_worker_policy  # noqa: E402
 
@@ -92,116 +85,139 @@ def _bare_worker(conn, barrier, env_id: str, k: int, steps: int, seed: int) -> N
     col.close()
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--env", default="climb/AntSlope-v0")
-    ap.add_argument("--envs-per-worker", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=256, help="steps per env per round")
-    ap.add_argument("--rounds", type=int, default=4, help="timed rounds per measurement")
-    ap.add_argument("--repeats", type=int, default=7, help="interleaved measurements per configuration")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "collection_speed.md"))
-    args = ap.parse_args()
-    torch.set_num_threads(1)
+NAMES = ("plain", "1 bare process", "ray x1", "ray x2", "2 bare processes")
+BASELINES = ("plain", "1 bare process")
 
-    import ray
 
-    k = args.envs_per_worker
-    spec = WorkerSpec(env_id=args.env, num_envs=k, base_seed=0, algo="trpo", algo_config=CFG)
+class Plain:
+    """The plain collector in this process (beside the Ray client's threads)."""
 
-    # -- plain single-process collector ---------------------------------------------------------
-    collector, weights = plain_collector(args.env, k, 0, args.steps)
+    def __init__(self, args):
+        self.args, self.k = args, args.envs_per_worker
+        self.collector, self.weights = plain_collector(args.env, self.k, 0, args.steps)
 
-    def plain() -> tuple[float, float]:
+    def __call__(self) -> tuple[float, float]:
+        a = self.args
         t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(args.rounds):
-            collector.set_weights(weights)
-            collector.collect(args.steps)
-        steps = args.rounds * args.steps * k
+        for _ in range(a.rounds):
+            self.collector.set_weights(self.weights)
+            self.collector.collect(a.steps)
+        steps = a.rounds * a.steps * self.k
         return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
-    # -- two bare processes (no Ray): the hardware ceiling --------------------------------------
-    import multiprocessing as mp
+    def close(self) -> None:
+        self.collector.close()
 
-    ctx = mp.get_context("spawn")
-    barrier = ctx.Barrier(3)
-    bare = []
-    for i in range(2):
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_bare_worker, daemon=True,
-                           args=(child, barrier, args.env, k, args.steps, 1000 * (i + 1)))
-        proc.start()
-        bare.append((proc, parent))
-    for _, conn in bare:
-        assert conn.recv() == "ready"
 
-    def bare_one() -> tuple[float, float]:
-        # the plain collector alone in a process of its own (no Ray client threads beside it)
-        conn = bare[0][1]
+class Bare:
+    """Two plain collectors in ``multiprocessing`` processes of their own (no Ray): one alone, or both at once
+    (the hardware's ceiling)."""
+
+    def __init__(self, args):
+        self.args, self.k = args, args.envs_per_worker
+        ctx = mp.get_context("spawn")
+        self.barrier = ctx.Barrier(3)
+        self.procs = []
+        for i in range(2):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_bare_worker, daemon=True,
+                               args=(child, self.barrier, args.env, self.k, args.steps, 1000 * (i + 1)))
+            proc.start()
+            self.procs.append((proc, parent))
+        for _, conn in self.procs:
+            assert conn.recv() == "ready"
+
+    def one(self) -> tuple[float, float]:
+        conn = self.procs[0][1]
         t0 = time.perf_counter()
-        conn.send((args.rounds, False))
+        conn.send((self.args.rounds, False))
         _, cpu = conn.recv()
-        steps = args.rounds * args.steps * k
+        steps = self.args.rounds * self.args.steps * self.k
         return steps / (time.perf_counter() - t0), steps / cpu
 
-    def bare_pair() -> tuple[float, float]:
-        for _, conn in bare:
-            conn.send((args.rounds, True))
-        barrier.wait()
+    def pair(self) -> tuple[float, float]:
+        for _, conn in self.procs:
+            conn.send((self.args.rounds, True))
+        self.barrier.wait()
         t0 = time.perf_counter()
-        results = [conn.recv() for _, conn in bare]
+        results = [conn.recv() for _, conn in self.procs]
         elapsed = time.perf_counter() - t0
-        steps = args.rounds * args.steps * k * 2
+        steps = self.args.rounds * self.args.steps * self.k * 2
         return steps / elapsed, steps / sum(c for _, c in results)
 
-    # -- Ray workers ----------------------------------------------------------------------------
-    ray.init(num_cpus=max(2, os.cpu_count() or 1), include_dashboard=False, log_to_driver=False)
-    cls = remote_worker_class(max_restarts=0, num_cpus=1)
-    actors = [cls.remote(spec, i) for i in range(2)]
-    pids = [info["pid"] for info in ray.get([a.info.remote() for a in actors])]
+    def close(self) -> None:
+        for proc, conn in self.procs:
+            conn.send(None)
+            proc.join(timeout=30)
 
-    def ray_round(workers) -> None:
-        ref = ray.put(weights)  # one object per broadcast, passed by reference
+
+class RayWorkers:
+    """Two RolloutWorker actors, driven as the TRPO loop drives them; ``n`` of them per measurement."""
+
+    def __init__(self, args, weights: dict):
+        import ray
+
+        self.args, self.k, self.weights = args, args.envs_per_worker, weights
+        spec = WorkerSpec(env_id=args.env, num_envs=self.k, base_seed=0, algo="trpo", algo_config=CFG)
+        ray.init(num_cpus=max(2, os.cpu_count() or 1), include_dashboard=False, log_to_driver=False)
+        cls = remote_worker_class(max_restarts=0, num_cpus=1)
+        self.actors = [cls.remote(spec, i) for i in range(2)]
+        self.pids = [info["pid"] for info in ray.get([a.info.remote() for a in self.actors])]
+
+    def round(self, workers) -> None:
+        import ray
+
+        ref = ray.put(self.weights)  # one object per broadcast, passed by reference
         for w in workers:
             w.set_weights.remote(ref, 0)
-        pairs = [w.sample.options(num_returns=2).remote(args.steps) for w in workers]
+        pairs = [w.sample.options(num_returns=2).remote(self.args.steps) for w in workers]
         ray.get([m for _, m in pairs])
         ray.get([b for b, _ in pairs])
 
-    def with_workers(n: int) -> tuple[float, float]:
-        workers = actors[:n]
-        cpu0 = [proc_cpu_seconds(p) for p in pids[:n]]
+    def __call__(self, n: int) -> tuple[float, float]:
+        workers, pids = self.actors[:n], self.pids[:n]
+        cpu0 = [proc_cpu_seconds(p) for p in pids]
         t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(args.rounds):
-            ray_round(workers)
+        for _ in range(self.args.rounds):
+            self.round(workers)
         elapsed, driver_cpu = time.perf_counter() - t0, time.process_time() - c0
-        cpu = driver_cpu + sum(proc_cpu_seconds(p) - c for p, c in zip(pids[:n], cpu0, strict=True))
-        steps = args.rounds * args.steps * k * n
+        cpu = driver_cpu + sum(proc_cpu_seconds(p) - c for p, c in zip(pids, cpu0, strict=True))
+        steps = self.args.rounds * self.args.steps * self.k * n
         return steps / elapsed, steps / cpu
 
-    ray_round(actors)  # warm-up both
-    names = ("plain", "1 bare process", "ray x1", "ray x2", "2 bare processes")
-    results: dict[str, list[float]] = {n: [] for n in names}
-    per_cpu: dict[str, list[float]] = {n: [] for n in names}
+    def close(self) -> None:
+        import ray
+
+        ray.shutdown()
+
+
+def measure(args) -> tuple[dict[str, list[float]], dict[str, list[float]], dict, dict]:
+    """Env steps per wall second and per CPU second of every configuration, ``--repeats`` times interleaved;
+    :func:`machine` before and after."""
+    plain = Plain(args)
+    bare = Bare(args)
+    ray_workers = RayWorkers(args, plain.weights)
+    ray_workers.round(ray_workers.actors)  # warm-up both
+    arms = {"plain": plain, "1 bare process": bare.one, "ray x1": lambda: ray_workers(1),
+            "ray x2": lambda: ray_workers(2), "2 bare processes": bare.pair}
+    results: dict[str, list[float]] = {n: [] for n in NAMES}
+    per_cpu: dict[str, list[float]] = {n: [] for n in NAMES}
     before = machine()
     for _ in range(args.repeats):
-        for name in names:
-            if name == "plain":
-                sps, spc = plain()
-            elif name == "2 bare processes":
-                sps, spc = bare_pair()
-            elif name == "1 bare process":
-                sps, spc = bare_one()
-            else:
-                sps, spc = with_workers(int(name[-1]))
+        for name in NAMES:
+            sps, spc = arms[name]()
             results[name].append(sps)
             per_cpu[name].append(spc)
     after = machine()
-    ray.shutdown()
-    collector.close()
-    for proc, conn in bare:
-        conn.send(None)
-        proc.join(timeout=30)
+    ray_workers.close()
+    plain.close()
+    bare.close()
+    return results, per_cpu, before, after
 
+
+def report(args, results: dict[str, list[float]], per_cpu: dict[str, list[float]], before: dict,
+           after: dict) -> list[str]:
+    k = args.envs_per_worker
     med = {name: statistics.median(v) for name, v in results.items()}
     med_cpu = {name: statistics.median(v) for name, v in per_cpu.items()}
 
@@ -212,19 +228,9 @@ def main() -> None:
         per = statistics.median(v / b for v, b in zip(results[name], results[baseline], strict=True))
         return med[name] / med[baseline], per
 
-    baselines = ("plain", "1 bare process")
-    goal = all(min(ratios("ray x2", b)) >= 1.7 for b in baselines)
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/collection_speed.py " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:])
-    lines = [
-        "# Collection speed: Ray rollout workers vs the plain single-process collector",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: "
-        f"nproc={before['nproc']}, CPU: {before['cpu']}; Python {before['python']}, torch {before['torch']}.",
-        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)}.",
-        "",
+    lines = header("Collection speed: Ray rollout workers vs the plain single-process collector", __file__,
+                   env=("OMP_NUM_THREADS",), before=before, after=after)
+    lines += [
         f"Env `{args.env}`, {k} envs per worker (the plain collector also steps {k} envs), "
         f"{args.steps} steps per env per round, {args.rounds} rounds per measurement, median of "
         f"{args.repeats} interleaved measurements. Policy: 64-64 tanh Gaussian + observation normalizer. "
@@ -235,12 +241,13 @@ def main() -> None:
         "|---|---:|---:|---|---:|---:|---:|---:|",
     ]
     envs = {"plain": k, "1 bare process": k, "ray x1": k, "ray x2": 2 * k, "2 bare processes": 2 * k}
-    for name in names:
+    for name in NAMES:
         runs = ", ".join(f"{v:.0f}" for v in results[name])
-        vs = " | ".join("{:.2f}x / {:.2f}x".format(*ratios(name, b)) for b in baselines)
+        vs = " | ".join("{:.2f}x / {:.2f}x".format(*ratios(name, b)) for b in BASELINES)
         lines.append(f"| {name} | {envs[name]} | {med[name]:.0f} | {runs} | {vs} | "
                      f"{med_cpu[name]:.0f} | {med_cpu[name] / med_cpu['plain']:.2f}x |")
-    x2 = {b: ratios("ray x2", b) for b in baselines}
+    x2 = {b: ratios("ray x2", b) for b in BASELINES}
+    goal = all(min(x2[b]) >= 1.7 for b in BASELINES)
     ceiling = ratios("2 bare processes", "1 bare process")
     lines += [
         "",
@@ -254,7 +261,7 @@ def main() -> None:
         f"The hardware's ceiling: two bare processes reached {ceiling[0]:.2f}x / {ceiling[1]:.2f}x one "
         "bare process in the same run; the two Ray workers reached "
         f"{med['ray x2'] / med['2 bare processes']:.0%} of the two bare processes' throughput "
-        "(`benchmarks/cpu_scaling.py` measures the ceiling for bare MuJoCo).",
+        "(`python -m benchmarks.cpu_scaling` measures the ceiling for bare MuJoCo).",
         "",
         "CPU s: CPU time of this process plus the worker processes (from /proc) during the measurement: the "
         "CPU efficiency column shows the cost of the Ray shell (serialisation, transfer, task overhead) and "
@@ -266,7 +273,19 @@ def main() -> None:
         + " on a machine with fewer free cores than workers, two workers cannot run in parallel and the"
         " ratio is bounded by the free cores, not by the code.",
     ]
-    write_report(args.out, lines)
+    return lines
+
+
+def main() -> None:
+    ap = parser(__doc__, out="collection_speed.md")
+    ap.add_argument("--env", default="climb/AntSlope-v0")
+    ap.add_argument("--envs-per-worker", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=256, help="steps per env per round")
+    ap.add_argument("--rounds", type=int, default=4, help="timed rounds per measurement")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved measurements per configuration")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    write_report(args.out, report(args, *measure(args)))
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """Compare training runs from their TensorBoard event files: one table and one picture of the curves.
 
-    .venv/bin/python benchmarks/compare_runs.py \
-        --run "terrain_levels curriculum=benchmarks/results/headline/curriculum" \
-        --run "fixed at 36 degrees=benchmarks/results/headline/fixed36" \
+    python -m benchmarks.compare_runs \\
+        --run "terrain_levels curriculum=benchmarks/results/headline/curriculum" \\
+        --run "fixed at 36 degrees=benchmarks/results/headline/fixed36" \\
         --until 3014656 --level 36 --out benchmarks/results/headline/compare_3m
 
 writes ``compare_3m.md`` (a table, every number read from the event files) and ``compare_3m.png``
@@ -17,7 +17,6 @@ highest of each column), and the picture draws each arm in one colour.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -27,13 +26,9 @@ import yaml
 
 matplotlib.use("Agg")  # no screen here
 import matplotlib.pyplot as plt  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
+from benchmarks.report import command, parser, write_report  # noqa: E402
 from cluster.outputs import tags  # noqa: E402
 from cluster.outputs.report import finish_figure  # noqa: E402
 
@@ -213,35 +208,32 @@ def picture(runs: dict[str, dict], out: Path, title: str, by_arm: bool = False) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--run", action="append", required=True, metavar="LABEL=RUN_DIR")
-    parser.add_argument("--until", type=int, default=None, help="cut every run at this env step")
-    parser.add_argument("--level", type=level_arg, default=None,
-                        help="level value (or name) with its own eval columns")
-    parser.add_argument("--out", type=Path, required=True, help="output path without suffix (.md and .png)")
-    parser.add_argument("--title", default=None)
-    parser.add_argument("--aggregate", action="store_true",
-                        help="runs labelled ARM:SEED: one row per arm (mean, min, max), one colour per arm")
-    args = parser.parse_args(argv)
+    p = parser(__doc__)
+    p.add_argument("--run", action="append", required=True, metavar="LABEL=RUN_DIR")
+    p.add_argument("--until", type=int, default=None, help="cut every run at this env step")
+    p.add_argument("--level", type=level_arg, default=None,
+                   help="level value (or name) with its own eval columns")
+    p.add_argument("--out", type=Path, required=True, help="output path without suffix (.md and .png)")
+    p.add_argument("--title", default=None)
+    p.add_argument("--aggregate", action="store_true",
+                   help="runs labelled ARM:SEED: one row per arm (mean, min, max), one colour per arm")
+    args = p.parse_args(argv)
     runs, paths = {}, {}
     for item in args.run:
         label, sep, path = item.partition("=")
         if not sep:
-            parser.error(f"--run {item!r}: expected LABEL=RUN_DIR")
+            p.error(f"--run {item!r}: expected LABEL=RUN_DIR")
         runs[label], paths[label] = load(Path(path), args.until), Path(path)
     rows = [summary(label, scalars, args.level, fixed_level_value(paths[label]),
                     wall_minutes(paths[label], args.until))
             for label, scalars in runs.items()]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    command = "python benchmarks/compare_runs.py " + " ".join(
-        f'"{a}"' if " " in a else a for a in (argv if argv is not None else sys.argv[1:]))
     budget = f" up to {args.until:,} env steps" if args.until else ""
-    text = f"Runs compared{budget}, read from their event files by\n`{command}`\n\n{table(rows)}\n"
+    text = (f"Runs compared{budget}, read from their event files by\n`{command(__file__, argv)}`\n\n"
+            f"{table(rows)}\n")
     if args.aggregate:
         text += f"\nPer arm:\n\n{table(aggregate(rows))}\n"
-    args.out.with_suffix(".md").write_text(text)
+    write_report(args.out.with_suffix(".md"), text)
     picture(runs, args.out.with_suffix(".png"), args.title or f"comparison{budget}", args.aggregate)
-    print(text)
     return 0
 
 

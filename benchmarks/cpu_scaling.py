@@ -15,26 +15,20 @@ of the processes together against one process alone:
 A ratio near the process count means the cores are really separate for that work; the ``mj_step`` ratio is
 the most any rollout-worker code can reach against one process on this machine.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/cpu_scaling.py
+    OMP_NUM_THREADS=1 python -m benchmarks.cpu_scaling
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import multiprocessing as mp
 import os
-import shlex
 import statistics
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-ROOT = Path(__file__).resolve().parents[1]
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import header, parser, write_report  # noqa: E402
 
 KINDS = ("python", "matmul", "mj_step")
 
@@ -98,11 +92,10 @@ def rate(kind: str, procs: int, seconds: float) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = parser(__doc__, out="cpu_scaling.md")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--procs", type=int, default=2)
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "cpu_scaling.md"))
     args = ap.parse_args()
 
     m0 = machine()
@@ -112,21 +105,15 @@ def main() -> None:
             for procs in (1, args.procs):
                 results[kind][procs].append(rate(kind, procs, args.seconds))
                 print(f"round {r + 1} {kind} x{procs}: {results[kind][procs][-1]:.0f} units/s", flush=True)
-    m1 = machine()
+    write_report(args.out, report(args, results, m0, machine()))
 
-    cmd = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/" + " ".join(
-        shlex.quote(a) for a in [Path(sys.argv[0]).name, *sys.argv[1:]])
+
+def report(args, results: dict[str, dict[int, list[float]]], m0: dict, m1: dict) -> list[str]:
     units = {"python": "loops of 10k increments", "matmul": "256x400x300 products",
              "mj_step": "Ant-v5 env steps"}
-    lines = [
-        f"# CPU scaling: what {args.procs} processes get against one, per kind of work",
-        "",
-        f"Command: `{cmd}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M}; machine: nproc={m0['nproc']}, "
-        f"CPU: {m0['cpu']}; Python {m0['python']}, torch {m0['torch']}.",
-        f"Load average (1/5/15 min) before: {fmt_load(m0)}, after: {fmt_load(m1)}.",
-        "",
+    lines = header(f"CPU scaling: what {args.procs} processes get against one, per kind of work", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("mujoco",), before=m0, after=m1)
+    lines += [
         f"{args.seconds:g} s per measurement, {args.rounds} rounds alternating 1 and {args.procs} processes; "
         "the ratio divides the medians (all processes' units per second together, against one process), the "
         "per-round column divides each round's two measurements (less sensitive to the host drifting).",
@@ -151,7 +138,7 @@ def main() -> None:
         "floating-point execution resources (for example two vCPUs that are hyperthread siblings on the "
         "host). On a shared host the ratios also move with the neighbours' load: compare rounds.",
     ]
-    write_report(args.out, lines)
+    return lines
 
 
 if __name__ == "__main__":

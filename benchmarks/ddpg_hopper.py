@@ -15,51 +15,27 @@ seconds, whichever comes first; the report says how far each arm got. Evaluation
 env steps, ``--eval-episodes`` deterministic episodes on a separate env with fixed seeds.
 
 The script writes ``benchmarks/results/ddpg_hopper.md`` itself (command, machine, date, curves, ratios).
-``--env`` runs another task with the same settings (the DDPG row of ``benchmarks/seed_table.py``):
+``--env`` runs another task with the same settings (the DDPG row of ``benchmarks.seed_table``):
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ddpg_hopper.py --steps 60000 --seeds 0
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/ddpg_hopper.py --env Walker2d-v5 --arms ours \
+    OMP_NUM_THREADS=1 python -m benchmarks.ddpg_hopper --steps 60000 --seeds 0
+    OMP_NUM_THREADS=1 python -m benchmarks.ddpg_hopper --env Walker2d-v5 --arms ours \\
         --steps 50000 --out benchmarks/results/seed_table/ddpg_Walker2d.md
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import functools
 import json
 import multiprocessing as mp
 import os
-import platform
-import shlex
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
 
-RESULTS = Path(__file__).resolve().parent / "results"
-
-
-# ----------------------------------------------------------------------------------------------- machine info
-def machine_info() -> dict[str, str]:
-    model = cpu_model()
-    try:
-        load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        load = "n/a"
-    return {
-        "nproc": str(os.cpu_count()),
-        "cpu": model,
-        "python": platform.python_version(),
-        "load_at_start": load,
-    }
-
-
-def command_line() -> str:
-    return "OMP_NUM_THREADS=1 .venv/bin/python " + " ".join(shlex.quote(a) for a in sys.argv)
+from benchmarks.machine import machine
+from benchmarks.report import RESULTS, header, parser, utc_now, write_report
 
 
 # ----------------------------------------------------------------------------------------------- evaluation
@@ -267,19 +243,16 @@ def ascii_curve(results: list[dict], arms: list[str], metric: str = "return", wi
     return lines
 
 
-def write_report(results: list[dict], args, info: dict, started: str) -> Path:
+def report(results: list[dict], args, before: dict, started: str) -> list[str]:
     arms = [a for a in ("ours", "sb3", "ours_chunk1") if any(r["arm"] == a for r in results)]
     res = {a: [r for r in results if r["arm"] == a] for a in arms}
-    lines = [
-        f"# DDPG on {args.env}: ours (algos.ddpg)" + (" vs Stable-Baselines3 DDPG" if "sb3" in arms else ""),
+    title = f"DDPG on {args.env}: ours (algos.ddpg)" + (" vs Stable-Baselines3 DDPG" if "sb3" in arms else "")
+    lines = header(title, __file__, env=("OMP_NUM_THREADS",), packages=("gymnasium", "stable-baselines3"),
+                   before=before, after=machine(), started=started)
+    lines += [
+        "Written by `python -m benchmarks.ddpg_hopper` (do not edit by hand). The machine is shared; every "
+        "arm ran at the same time in its own process with one torch thread, so all arms saw the same load.",
         "",
-        "Written by `benchmarks/ddpg_hopper.py` (do not edit by hand).",
-        "",
-        f"- command: `{command_line()}`",
-        f"- machine: nproc={info['nproc']}, CPU: {info['cpu']}, python {info['python']}, "
-        f"load average at start {info['load_at_start']} (the machine is shared; every arm ran at the same "
-        "time in its own process with one torch thread, so all arms saw the same load)",
-        f"- date (UTC): started {started}, finished {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M')}",
         f"- settings (both arms): net {tuple(args.net)} relu, batch {args.batch_size}, "
         f"buffer {args.buffer_size}, learning_starts {args.learning_starts} (uniform random warm-up), "
         f"UTD {args.utd}, gamma 0.99, tau 0.005, "
@@ -327,9 +300,7 @@ def write_report(results: list[dict], args, info: dict, started: str) -> Path:
         "final performance. DDPG evaluation returns jump by hundreds between neighbouring evaluations, so "
         "with one or two seeds only a large, persistent difference between arms means anything.",
     ]
-    path = Path(args.out) if args.out else RESULTS / "ddpg_hopper.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return lines
 
 
 # ----------------------------------------------------------------------------------------------- main
@@ -340,8 +311,9 @@ def make_gym(env_id: str = "Hopper-v5"):
 
 
 
-def base_parser(description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description)
+def base_parser(doc: str | None) -> argparse.ArgumentParser:
+    """The options every DDPG learning benchmark has (this one, ``benchmarks.polyrl_sparse``)."""
+    p = parser(doc)
     p.add_argument("--steps", type=int, default=60_000, help="env steps per arm")
     p.add_argument("--time-limit", type=float, default=3600.0, help="wall seconds per arm")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -367,18 +339,19 @@ def spec_from_args(args, bench: str, arm: str, runner: str, seed: int, make_env,
 
 
 def main() -> None:
-    parser = base_parser(__doc__.splitlines()[0])
-    parser.add_argument("--with-chunk1", action="store_true",
-                        help="add the arm ours_chunk1: ours with a gradient step after every env step")
-    parser.add_argument("--out", default=None, help="report file (default benchmarks/results/ddpg_hopper.md)")
-    parser.add_argument("--env", default="Hopper-v5",
-                        help="Gymnasium id; raw runs of another env are named ddpg_<Task>_<arm>_seed<N>.json")
-    parser.add_argument("--arms", nargs="+", choices=("ours", "sb3"), default=["ours", "sb3"])
-    parser.add_argument("--procs", type=int, default=None, help="runs at a time (default: all at once)")
-    args = parser.parse_args()
+    p = base_parser(__doc__)
+    p.add_argument("--with-chunk1", action="store_true",
+                   help="add the arm ours_chunk1: ours with a gradient step after every env step")
+    p.add_argument("--out", default=RESULTS / "ddpg_hopper.md",
+                   help="report file (default benchmarks/results/ddpg_hopper.md)")
+    p.add_argument("--env", default="Hopper-v5",
+                   help="Gymnasium id; raw runs of another env are named ddpg_<Task>_<arm>_seed<N>.json")
+    p.add_argument("--arms", nargs="+", choices=("ours", "sb3"), default=["ours", "sb3"])
+    p.add_argument("--procs", type=int, default=None, help="runs at a time (default: all at once)")
+    args = p.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    info = machine_info()
-    started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
+    before = machine()
+    started = utc_now()
     noise = {"kind": "gaussian", "gaussian": {"sigma": 0.1}}
     bench = "ddpg_hopper" if args.env == "Hopper-v5" else f"ddpg_{args.env.split('-')[0]}"
     make_env = functools.partial(make_gym, args.env)
@@ -392,7 +365,7 @@ def main() -> None:
             spec = spec_from_args(args, bench, "ours_chunk1", "ours", seed, make_env, noise)
             specs.append(dict(spec, chunk=1))
     results = run_arms(specs, args.procs)
-    print(write_report(results, args, info, started))
+    print(write_report(args.out, report(results, args, before, started), echo=False))
 
 
 if __name__ == "__main__":

@@ -16,18 +16,14 @@ Ray and actor start-up, which is reported separately; SB3: ``learn()``). Both si
 of torch threads for the learner (``--trpo-threads`` / ``--ddpg-threads``; our workers have one each).
 The script writes ``benchmarks/results/end_to_end.md``.
 
-    nohup .venv/bin/python benchmarks/end_to_end.py > runs/end_to_end.log 2>&1 &
+    nohup python -m benchmarks.end_to_end > runs/end_to_end.log 2>&1 &
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import json
 import os
-import shlex
 import statistics
-import sys
 import tempfile
 import threading
 import time
@@ -37,12 +33,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
-
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import header, parser, write_report  # noqa: E402
 from cluster.config.loader import config_from_dict  # noqa: E402
 from cluster.runtime.driver import train  # noqa: E402
 
@@ -207,7 +199,7 @@ def sb3(algo: str, args, threads: int) -> dict:
 
 # ------------------------------------------------------------------------------------------------
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, out="end_to_end.md")
     ap.add_argument("--env", default="Ant-v5")
     ap.add_argument("--algos", default="trpo,ddpg")
     ap.add_argument("--workers", type=int, default=2)
@@ -225,10 +217,15 @@ def main() -> None:
     ap.add_argument("--trpo-repeats", type=int, default=5,
                     help="alternating runs per side (SB3, ours, SB3, ours, ...); the table shows the median")
     ap.add_argument("--ddpg-repeats", type=int, default=3, help="as --trpo-repeats")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "end_to_end.md"))
     args = ap.parse_args()
-    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     before = machine()
+    rows, all_sps = measure(args)
+    write_report(args.out, report(args, rows, all_sps, before, machine()))
+
+
+def measure(args) -> tuple[dict, dict]:
+    """Per (algorithm, learner threads): the median run of each side, and every run's env steps/s."""
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     rows = {}
     all_sps: dict = {}
     with tempfile.TemporaryDirectory(prefix="climb_e2e_") as tmp:
@@ -242,20 +239,16 @@ def main() -> None:
                     print(key, runs["sb3"][-1]["sps"], runs["ours"][-1]["sps"], flush=True)
                 rows[key] = {side: median_run(v) for side, v in runs.items()}
                 all_sps[key] = {side: [r["sps"] for r in v] for side, v in runs.items()}
-    after = machine()
+    return rows, all_sps
 
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/end_to_end.py " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:])
-    lines = [
-        "# End-to-end training speed: our Ray driver vs Stable-Baselines3",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: "
-        f"nproc={before['nproc']}, CPU: {before['cpu']}; Python {before['python']}, torch {before['torch']}.",
-        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)} "
-        + ("(the cores were shared with other jobs: numbers are noisy)." if before["load"][0] > 1.0
-           else "(no other jobs were running)."),
+
+def report(args, rows: dict, all_sps: dict, before: dict, after: dict) -> list[str]:
+    lines = header("End-to-end training speed: our Ray driver vs Stable-Baselines3", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("stable-baselines3", "sb3-contrib", "ray"),
+                   before=before, after=after)
+    lines += [
+        ("The cores were shared with other jobs: numbers are noisy." if before["load"][0] > 1.0
+         else "No other jobs were running."),
         "",
         f"Env `{args.env}`; ours: {args.workers} rollout workers (TRPO: {args.trpo_envs_per_worker} envs "
         f"each, DDPG: {args.ddpg_envs_per_worker}) + 1 learner actor (local Ray); SB3: one env in-process. "
@@ -288,7 +281,12 @@ def main() -> None:
                      f"**{'met' if met else 'NOT met'}** | {r['ours']['cpu_s']:.1f} | "
                      f"{r['ours']['steps_per_cpu_s']:.0f} | {eff:.2f}x | "
                      + ", ".join(f"{v:.0f}" for v in all_sps[(algo, t)]["ours"]) + " |")
-    lines += ["", "Our Ray start-up (cluster, actors, env construction), excluded above:"]
+    return lines + notes(args, rows)
+
+
+def notes(args, rows: dict) -> list[str]:
+    """Our start-up, and what the CPU columns and the goals mean."""
+    lines = ["", "Our Ray start-up (cluster, actors, env construction), excluded above:"]
     for (algo, t), r in rows.items():
         lines.append(f"- {algo} ({t}): {r['ours']['startup_s']:.1f} s "
                      f"(whole `train()` call {r['ours']['total_s']:.1f} s, "
@@ -309,7 +307,7 @@ def main() -> None:
         f"(UTD 1) after {args.ddpg_learning_starts} warm-up steps, chunks of {args.chunk_steps} steps per "
         "worker in our asynchronous loop.",
     ]
-    write_report(args.out, lines)
+    return lines
 
 
 if __name__ == "__main__":

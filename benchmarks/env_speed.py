@@ -13,27 +13,22 @@ For each preset (random actions, fixed seed):
 Each measurement is repeated ``--rounds`` times interleaved (raw, env, make, ...) and the best
 round is kept, which is the least disturbed by other processes on a shared machine.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/env_speed.py --steps 2000 --rounds 3
+    OMP_NUM_THREADS=1 python -m benchmarks.env_speed --steps 2000 --rounds 3
 
 Writes ``benchmarks/results/env_speed.md`` (itself), including this command and the machine.
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime
-import os
-import platform
-import sys
 import time
-from pathlib import Path
 
 import gymnasium
 import mujoco
 import numpy as np
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
 
 import climb  # noqa: F401  (registers the ids)
+from benchmarks.machine import machine
+from benchmarks.report import header, parser, write_report
 from climb.courses import PRESETS
 from climb.env import ClimbAntEnv
 
@@ -91,24 +86,9 @@ def time_make(env: gymnasium.Env, actions: np.ndarray, seed: int) -> tuple[float
     return c.rates(len(actions))
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--steps", type=int, default=2000, help="env steps per measurement")
-    p.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (best kept)")
-    p.add_argument("--presets", nargs="*", default=list(PRESETS), help="preset names (default: all)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=str(Path(__file__).parent / "results" / "env_speed.md"))
-    args = p.parse_args(argv)
-    for name in args.presets:
-        if name not in PRESETS:
-            raise SystemExit(f"--presets: {name!r} is not a preset; allowed: {sorted(PRESETS)}")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
-
+def measure(args) -> tuple[list[tuple], tuple[float, float]]:
+    """Per preset ``(name, (raw wall, cpu), (env wall, cpu), (make wall, cpu))`` steps/s, the best of the
+    rounds; and Ant-v5's best ``(wall, cpu)``."""
     actions = _actions(args.steps, args.seed)
     ant = gymnasium.make("Ant-v5")
     ant.action_space.seed(args.seed)
@@ -132,17 +112,14 @@ def main(argv: list[str] | None = None) -> int:
         made.close()
     ant_w, ant_c = max(r[0] for r in ant_rates), max(r[1] for r in ant_rates)
     print(f"Ant-v5 (gymnasium.make, auto-reset): cpu {ant_c:.0f}, wall {ant_w:.0f} steps/s")
+    return rows, (ant_w, ant_c)
 
-    cpu = cpu_model()
-    cmd = " ".join([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))
-    lines = [
-        "# Env speed: climbing Ant vs raw MuJoCo vs Gymnasium Ant-v5",
-        "",
-        f"Command: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} python {cmd}`",
-        f"Machine: {os.cpu_count()} CPUs ({cpu}), load average at start of write "
-        f"{os.getloadavg()[0]:.2f}; mujoco {mujoco.__version__}, gymnasium {gymnasium.__version__}, "
-        f"python {platform.python_version()}; date {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M UTC}",
-        "",
+
+def report(args, rows: list[tuple], ant: tuple[float, float], before: dict, argv) -> list[str]:
+    ant_w, ant_c = ant
+    lines = header("Env speed: climbing Ant vs raw MuJoCo vs Gymnasium Ant-v5", __file__, argv,
+                   env=("OMP_NUM_THREADS",), packages=("mujoco", "gymnasium"), before=before, after=machine())
+    lines += [
         f"{args.steps} random-action env steps per measurement (frame_skip 5, dt 0.05 s), best of "
         f"{args.rounds} interleaved rounds. `raw` = bare `mj_step(nstep=5)` on the same compiled model, same "
         "actions and initial state, in env steps/s; `env` = `ClimbAntEnv.step` unwrapped with terminations "
@@ -162,8 +139,28 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", f"env / raw (CPU time): min {min(ratios):.3f}, median {float(np.median(ratios)):.3f}; "
               f"wall-clock: min {min(wall):.3f}, median {float(np.median(wall)):.3f}, "
               f"over {len(rows)} presets."]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser(__doc__, out="env_speed.md")
+    p.add_argument("--steps", type=int, default=2000, help="env steps per measurement")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (best kept)")
+    p.add_argument("--presets", nargs="*", default=list(PRESETS), help="preset names (default: all)")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    for name in args.presets:
+        if name not in PRESETS:
+            raise SystemExit(f"--presets: {name!r} is not a preset; allowed: {sorted(PRESETS)}")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    before = machine()
+    rows, ant = measure(args)
+    write_report(args.out, report(args, rows, ant, before, argv), echo=False)
     print(f"wrote {args.out}")
     return 0
 

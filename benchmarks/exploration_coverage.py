@@ -2,7 +2,7 @@
 
 No learning: for each task, arm and seed, a freshly initialized DDPG actor (the same network for every arm
 of a seed, as at the start of training) drives one env for ``--steps`` env steps under the arm's exploration,
-exactly as the learning benchmark's workers do after their warm-up (``benchmarks/polyrl_sparse.py``, same
+exactly as the learning benchmark's workers do after their warm-up (``benchmarks.polyrl_sparse``, same
 arm settings, imported from there). A fourth arm, ``uniform``, acts uniformly at random in the box (the
 warm-up every arm of the learning benchmark starts with), for reference.
 
@@ -20,28 +20,25 @@ Per run (one env, episodes as the env ends them):
 Aggregated over seeds with rliable (IQM with 95% stratified-bootstrap intervals, :mod:`rl_stats`). Writes
 ``benchmarks/results/exploration_coverage.md`` and a PNG of the visited cells (seed 0) per task.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/exploration_coverage.py --tasks hopper halfcheetah \\
+    OMP_NUM_THREADS=1 python -m benchmarks.exploration_coverage --tasks hopper halfcheetah \\
         walker2d --steps 20000 --seeds 0 1 2 3 4
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as _dt
 import json
 import multiprocessing as mp
 import os
-import sys
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ddpg_hopper import RESULTS, command_line, machine_info  # noqa: E402  (benchmarks/ is not a package)
-from polyrl_sparse import ARMS, TASKS, make_sparse  # noqa: E402
-from rl_stats import interval_estimates  # noqa: E402
+from benchmarks.machine import machine
+from benchmarks.polyrl_sparse import ARMS, TASKS, make_sparse
+from benchmarks.report import RESULTS, header, parser, utc_now, write_report
+from benchmarks.rl_stats import interval_estimates
 
 REPS_COVERAGE = 2_000  # bootstrap repetitions per metric and arm (7 metrics x 5 arms x 3 tasks)
 CELL = (0.1, 0.05)  # metres: x-displacement, height
@@ -173,20 +170,45 @@ def picture(path: Path, task: str, runs: list[dict], arms: list[str]) -> Path:
     return path
 
 
-def write_report(runs: list[dict], args, info: dict, started: str) -> Path:
+def task_lines(task: str, tr: list[dict], arms: list[str], picture_seed: int) -> list[str]:
+    """One task's section: the IQM of every metric per arm, PolyRL's ratios, the cells of ``picture_seed``."""
+    t = TASKS[task]
+    lines = [f"## {t.env_id} (sparse threshold {t.threshold} m)", "",
+             "| arm | " + " | ".join(METRICS) + " |", "|---|" + "---|" * len(METRICS)]
+    est = {m: interval_estimates({a: [r[m] for r in tr if r["arm"] == a] for a in arms},
+                                 reps=REPS_COVERAGE) for m in METRICS}
+    for a in arms:
+        cells = []
+        for m in METRICS:
+            p, lo, hi = est[m][a]["iqm"]
+            f = ".0f" if m in ("cells", "length") else ".3f"
+            cells.append(f"{p:{f}} [{lo:{f}}, {hi:{f}}]")
+        lines.append(f"| {a} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for other in ("gaussian", "ou"):
+        if "polyrl" in arms and other in arms:
+            ratios = []
+            for m in ("cells", "rg_obs", "max_x", "reached"):
+                p, q = est[m]["polyrl"]["iqm"][0], est[m][other]["iqm"][0]
+                # a ratio to a value near zero (an arm that barely moved) says nothing
+                ratios.append(f"{m} {p / q:.2f}x" if q >= 0.01 else f"{m} n/a ({other} {q:.3f})")
+            lines.append(f"- polyrl / {other} (IQM): " + ", ".join(ratios))
+    png = picture(RESULTS / f"exploration_coverage_{task}.png", task,
+                  [r for r in tr if r["seed"] == picture_seed], arms)
+    return lines + ["", f"![cells]({png.name})", ""]
+
+
+def report(runs: list[dict], args, before: dict, started: str) -> list[str]:
     arms = [a for a in args.arms if any(r["arm"] == a for r in runs)]
-    lines = [
-        "# Exploration coverage: PolyRL, Gaussian and OU noise (and uniform actions), no learning",
+    lines = header("Exploration coverage: PolyRL, Gaussian and OU noise (and uniform actions), no learning",
+                   __file__, env=("OMP_NUM_THREADS",), packages=("gymnasium", "rliable"), before=before,
+                   after=machine(), started=started)
+    lines += [
+        "Written by `python -m benchmarks.exploration_coverage` (do not edit by hand; what each number means "
+        "is in its docstring)"
+        + (", rebuilt from the raw runs `benchmarks/results/raw/coverage_<task>_<arm>_seed<N>.json`, which "
+           "the same command without `--summarize-only` wrote" if args.summarize_only else "") + ".",
         "",
-        "Written by `benchmarks/exploration_coverage.py` (do not edit by hand; what each number means is in "
-        "its docstring).",
-        "",
-        f"- command: `{command_line()}`"
-        + (" (rebuilt from the raw runs `benchmarks/results/raw/coverage_<task>_<arm>_seed<N>.json`, which "
-           "the same command without `--summarize-only` wrote)" if args.summarize_only else ""),
-        f"- machine: nproc={info['nproc']}, CPU: {info['cpu']}, python {info['python']}, load average at "
-        f"start {info['load_at_start']}",
-        f"- date (UTC): started {started}, finished {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M')}",
         f"- per run: {args.steps} env steps of one env, a fresh 64-64 relu DDPG actor per seed (the same for "
         f"every arm of a seed); seeds {args.seeds}; x-z grid {CELL[0]} m x {CELL[1]} m",
         "- arms (gaussian, ou, polyrl as in the learning benchmark): " + "; ".join(
@@ -199,32 +221,8 @@ def write_report(runs: list[dict], args, info: dict, started: str) -> Path:
     ]
     for task in args.tasks:
         tr = [r for r in runs if r["task"] == task]
-        if not tr:
-            continue
-        t = TASKS[task]
-        lines += [f"## {t.env_id} (sparse threshold {t.threshold} m)", "",
-                  "| arm | " + " | ".join(METRICS) + " |", "|---|" + "---|" * len(METRICS)]
-        est = {m: interval_estimates({a: [r[m] for r in tr if r["arm"] == a] for a in arms},
-                                     reps=REPS_COVERAGE) for m in METRICS}
-        for a in arms:
-            cells = []
-            for m in METRICS:
-                p, lo, hi = est[m][a]["iqm"]
-                f = ".0f" if m in ("cells", "length") else ".3f"
-                cells.append(f"{p:{f}} [{lo:{f}}, {hi:{f}}]")
-            lines.append(f"| {a} | " + " | ".join(cells) + " |")
-        lines.append("")
-        for other in ("gaussian", "ou"):
-            if "polyrl" in arms and other in arms:
-                ratios = []
-                for m in ("cells", "rg_obs", "max_x", "reached"):
-                    p, q = est[m]["polyrl"]["iqm"][0], est[m][other]["iqm"][0]
-                    # a ratio to a value near zero (an arm that barely moved) says nothing
-                    ratios.append(f"{m} {p / q:.2f}x" if q >= 0.01 else f"{m} n/a ({other} {q:.3f})")
-                lines.append(f"- polyrl / {other} (IQM): " + ", ".join(ratios))
-        png = picture(RESULTS / f"exploration_coverage_{task}.png", task,
-                      [r for r in tr if r["seed"] == args.seeds[0]], arms)
-        lines += ["", f"![cells]({png.name})", ""]
+        if tr:
+            lines += task_lines(task, tr, arms, args.seeds[0])
     lines += [
         "## Every run", "",
         "| task | arm | seed | steps | episodes | " + " | ".join(METRICS) + " | wall s |",
@@ -241,13 +239,11 @@ def write_report(runs: list[dict], args, info: dict, started: str) -> Path:
         "compare coverage at similar `noise_rms`, and read the learning benchmark for whether the coverage "
         "pays.",
     ]
-    path = RESULTS / "exploration_coverage.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return lines
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__)
     p.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=["hopper", "halfcheetah", "walker2d"])
     p.add_argument("--arms", nargs="+", choices=["uniform", *sorted(COVERAGE_ARMS)],
                    default=["uniform", "gaussian", "gaussian03", "ou", "polyrl"])
@@ -257,8 +253,8 @@ def main() -> None:
     p.add_argument("--summarize-only", action="store_true", help="rebuild the report from the raw JSON files")
     args = p.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    info = machine_info()
-    started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
+    before = machine()
+    started = utc_now()
     specs = [{"task": t, "arm": a, "seed": s, "steps": args.steps, "picture_seed": args.seeds[0]}
              for t in args.tasks for s in args.seeds for a in args.arms]
     if args.summarize_only:
@@ -267,7 +263,7 @@ def main() -> None:
     else:
         with mp.get_context("spawn").Pool(args.procs) as pool:
             runs = pool.map(run_one, specs, chunksize=1)
-    print(write_report(runs, args, info, started))
+    print(write_report(RESULTS / "exploration_coverage.md", report(runs, args, before, started), echo=False))
 
 
 if __name__ == "__main__":

@@ -23,21 +23,17 @@ The outcome is classified from the last 25% of the run (after the body has settl
 
 Writes ``benchmarks/results/feasibility.md`` (itself, with the command, machine and date).
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/feasibility.py --seconds 10 --seeds 3
+    OMP_NUM_THREADS=1 python -m benchmarks.feasibility --seconds 10 --seeds 3
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime
 import math
-import os
-import sys
-from pathlib import Path
 
 import numpy as np
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
 
+from benchmarks.machine import machine
+from benchmarks.report import header, parser, write_report
 from climb.courses import PRESETS, Course, Flat, GroovedSlope
 from climb.env import ClimbAntEnv
 
@@ -96,51 +92,25 @@ def probe(course, index: int, seconds: float, seed: int, still_speed: float, sli
     return {"outcome": outcome, "speed": speed, "tilt": tilt, "unstable": info.get("unstable", False)}
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per probe")
-    p.add_argument("--seeds", type=int, default=3, help="reset-noise seeds per probe")
-    p.add_argument("--still-speed", type=float, default=0.005, help="m/s below which the Ant 'stays'")
-    p.add_argument("--slide-speed", type=float, default=0.03, help="m/s above which the Ant 'slides'")
-    p.add_argument("--presets", nargs="*", default=list(PRESETS), help="preset names")
-    p.add_argument("--out", default=str(Path(__file__).parent / "results" / "feasibility.md"))
-    args = p.parse_args(argv)
+def measure(args, label: str, course, i: int) -> list[str]:
+    """The table cells of segment ``i`` of ``course``: per controller the worst outcome over the seeds, every
+    seed's, the highest speed and tilt."""
+    cells = []
+    for controller in ("passive", "crouch"):
+        res = [probe(course, i, args.seconds, s, args.still_speed, args.slide_speed, controller)
+               for s in range(args.seeds)]
+        outcomes = [r["outcome"] for r in res]
+        worst = max(outcomes, key=OUTCOMES.index)
+        cells += [f"**{worst}**", "/".join(outcomes), f"{max(r['speed'] for r in res):.4f}",
+                  f"{max(r['tilt'] for r in res):.0f}"]
+    print(f"{label:28s} seg {i}: passive {cells[0]} ({cells[1]}), crouch {cells[4]} ({cells[5]})", flush=True)
+    return cells
 
-    def measure(label: str, course, i: int) -> list[str]:
-        cells = []
-        for controller in ("passive", "crouch"):
-            res = [probe(course, i, args.seconds, s, args.still_speed, args.slide_speed, controller)
-                   for s in range(args.seeds)]
-            outcomes = [r["outcome"] for r in res]
-            worst = max(outcomes, key=OUTCOMES.index)
-            cells += [f"**{worst}**", "/".join(outcomes), f"{max(r['speed'] for r in res):.4f}",
-                      f"{max(r['tilt'] for r in res):.0f}"]
-        print(f"{label:28s} seg {i}: passive {cells[0]} ({cells[1]}), crouch {cells[4]} ({cells[5]})",
-              flush=True)
-        return cells
 
-    rows = []
-    for name in args.presets:
-        course = PRESETS[name]
-        for i, seg in enumerate(course.segments):
-            if seg.kind == "flat" and name != "flat":
-                continue
-            rows.append([name, f"{i}: {seg.describe()}"] + measure(name, course, i))
-    design = []
-    for angle in (36.0, 45.0):
-        for depth, width in ((0.1, 0.2), (0.2, 0.3), (0.3, 0.2), (0.3, 0.3)):
-            c = Course((Flat(3.0), GroovedSlope(angle, 8.0, 0.5, depth, width), Flat(2.0)), name="check")
-            design.append([f"{angle:g} deg, grooves {depth:g} m deep x {width:g} m wide every 0.5 m", "1"]
-                          + measure(f"{angle:g} deg grooves {depth}x{width}", c, 1))
-    cpu = cpu_model()
-    lines = [
-        "# Feasibility: passive Ant (zero torque) on every preset",
-        "",
-        f"Command: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} python "
-        f"{' '.join([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))}`",
-        f"Machine: {os.cpu_count()} CPUs ({cpu}); "
-        f"date {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M UTC}",
-        "",
+def report(args, rows: list[list[str]], design: list[list[str]], before: dict, argv) -> list[str]:
+    lines = header("Feasibility: passive Ant (zero torque) on every preset", __file__, argv,
+                   env=("OMP_NUM_THREADS",), packages=("mujoco",), before=before, after=machine())
+    lines += [
         f"Ant spawned on its feet 25% into each non-flat segment, for {args.seconds:g} s, "
         f"{args.seeds} reset-noise seeds. Outcome from the last 25% of the run: `tumbles` = torso ends "
         "tilted > 60 deg from the surface normal; `touches` = the torso touched the terrain after landing "
@@ -154,13 +124,37 @@ def main(argv: list[str] | None = None) -> int:
         "body low.",
         "",
     ]
-    header = ["| preset | segment | passive | per seed | speed (m/s) | tilt (deg) | crouch | per seed | "
-              "speed (m/s) | tilt (deg) |", "|---|---|---|---|---|---|---|---|---|---|"]
-    lines += header + ["| " + " | ".join(r) + " |" for r in rows]
-    lines += ["", "## Design check: groove depth on the steepest slopes", ""] + header
+    head = ["| preset | segment | passive | per seed | speed (m/s) | tilt (deg) | crouch | per seed | "
+            "speed (m/s) | tilt (deg) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += head + ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["", "## Design check: groove depth on the steepest slopes", ""] + head
     lines += ["| " + " | ".join(r) + " |" for r in design]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser(__doc__, out="feasibility.md")
+    p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per probe")
+    p.add_argument("--seeds", type=int, default=3, help="reset-noise seeds per probe")
+    p.add_argument("--still-speed", type=float, default=0.005, help="m/s below which the Ant 'stays'")
+    p.add_argument("--slide-speed", type=float, default=0.03, help="m/s above which the Ant 'slides'")
+    p.add_argument("--presets", nargs="*", default=list(PRESETS), help="preset names")
+    args = p.parse_args(argv)
+    before = machine()
+    rows = []
+    for name in args.presets:
+        course = PRESETS[name]
+        for i, seg in enumerate(course.segments):
+            if seg.kind == "flat" and name != "flat":
+                continue
+            rows.append([name, f"{i}: {seg.describe()}"] + measure(args, name, course, i))
+    design = []
+    for angle in (36.0, 45.0):
+        for depth, width in ((0.1, 0.2), (0.2, 0.3), (0.3, 0.2), (0.3, 0.3)):
+            c = Course((Flat(3.0), GroovedSlope(angle, 8.0, 0.5, depth, width), Flat(2.0)), name="check")
+            design.append([f"{angle:g} deg, grooves {depth:g} m deep x {width:g} m wide every 0.5 m", "1"]
+                          + measure(args, f"{angle:g} deg grooves {depth}x{width}", c, 1))
+    write_report(args.out, report(args, rows, design, before, argv), echo=False)
     print(f"wrote {args.out}")
     return 0
 

@@ -10,46 +10,35 @@ to the whole batch's), and the policy step's seconds (median of ``--repeats``). 
 * ``grooved-trained``: ``climb/AntGroovedSlope-v0`` at 18 degrees with the policy of the committed
   10M-step headline run (benchmarks/results/grooved_headline/curriculum/checkpoints).
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fisher_subsample.py
+    OMP_NUM_THREADS=1 python -m benchmarks.fisher_subsample
 
 Writes ``benchmarks/results/fisher_subsample.md``.
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
-import datetime as dt
 import os
-import shlex
 import statistics
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import gymnasium as gym  # noqa: E402
 import torch  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-for p in (str(ROOT), str(HERE)):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-
-from machine import fmt_load, machine, write_report  # noqa: E402
-
 import climb  # noqa: E402,F401  (registers the climb envs)
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.maths import flat_params  # noqa: E402
 from algos.trpo import TRPO, fisher_stride  # noqa: E402
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import RESULTS, header, parser, write_report  # noqa: E402
 from cluster.config.loader import load_config  # noqa: E402
 from cluster.outputs.checkpoint import load_checkpoint  # noqa: E402
 
-HEADLINE = ROOT / "benchmarks" / "results" / "grooved_headline" / "curriculum"
+HEADLINE = RESULTS / "grooved_headline" / "curriculum"
 
 
 def case_ant_init(args) -> tuple[TRPO, list]:
@@ -99,61 +88,56 @@ def measure(base: TRPO, batch, cap: int, repeats: int) -> dict:
     return out
 
 
+def case_lines(args, name: str, caps: list[int]) -> list[str]:
+    """One case: its batch collected, one update per cap; its section of the report."""
+    algo, fns = CASES[name](args)
+    col = Collector(fns, algo.make_policy(), seed=1)
+    col.collect(64)  # past the first resets
+    batch, _ = col.collect(args.steps)
+    col.close()
+    b = args.envs * args.steps
+    full = measure(algo, batch, 0, args.repeats)
+    lines = [f"## {name}", "",
+             "| fisher_max_samples | stride | samples | cosine to whole batch "
+             "| surrogate gain (x whole) | KL | line-search steps | policy step s |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for cap in caps:
+        r = full if cap == 0 else measure(algo, batch, cap, args.repeats)
+        k = fisher_stride(b, cap)
+        cos = float(torch.nn.functional.cosine_similarity(r["step"], full["step"], dim=0)) \
+            if float(r["step"].norm()) > 0 and float(full["step"].norm()) > 0 else float("nan")
+        rel = r["gain"] / full["gain"] if full["gain"] else float("nan")
+        lines.append(f"| {cap or 'all'} | {k} | {len(range(0, b, k))} | {cos:.4f} | {rel:.3f} | "
+                     f"{r['kl']:.5f} | {r['ls']:.0f} | {r['seconds']:.3f} |")
+        print(name, cap, f"cos={cos:.4f} gain={rel:.3f} s={r['seconds']:.3f}", flush=True)
+    return lines + [""]
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, out="fisher_subsample.md")
     ap.add_argument("--cases", default="ant-init,grooved-trained")
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--steps", type=int, default=2048, help="steps per env (batch = envs x steps)")
     ap.add_argument("--caps", default="8192,4096,2048,1024,205")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "fisher_subsample.md"))
     args = ap.parse_args()
     torch.set_num_threads(1)
     caps = [0] + [int(c) for c in args.caps.split(",") if c.strip()]
     before = machine()
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fisher_subsample.py " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:])
-    lines = [
-        "# TRPO: the step with a subsampled Fisher against the whole batch's",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; "
-        f"machine: nproc={before['nproc']}, CPU: {before['cpu']}; Python {before['python']}, "
-        f"torch {before['torch']}; 1 torch thread.",
-        "",
-        f"One real batch per case ({args.envs} envs x {args.steps} steps = "
+    sections = [line for name in args.cases.split(",") if name.strip()
+                for line in case_lines(args, name.strip(), caps)]
+    lines = header("TRPO: the step with a subsampled Fisher against the whole batch's", __file__,
+                   env=("OMP_NUM_THREADS",), before=before, after=machine())
+    lines += [
+        f"1 torch thread. One real batch per case ({args.envs} envs x {args.steps} steps = "
         f"{args.envs * args.steps} samples), one update from the same state per cap. cosine: between "
         "the cap's parameter step and the whole "
         "batch's (1 = the same direction); gain and KL: the accepted step's surrogate improvement and mean "
-        f"KL; seconds: the policy step (update with the value fit deferred), median of {args.repeats}.",
+        f"KL; seconds: the policy step (update with the value fit deferred), median of {args.repeats}. "
+        "The seconds are noisy on a shared machine; the cosines and gains are not timing.",
         "",
+        *sections,
     ]
-    for name in [c.strip() for c in args.cases.split(",") if c.strip()]:
-        algo, fns = CASES[name](args)
-        col = Collector(fns, algo.make_policy(), seed=1)
-        col.collect(64)  # past the first resets
-        batch, _ = col.collect(args.steps)
-        col.close()
-        b = args.envs * args.steps
-        full = measure(algo, batch, 0, args.repeats)
-        lines += [f"## {name}", "",
-                  "| fisher_max_samples | stride | samples | cosine to whole batch "
-                  "| surrogate gain (x whole) | KL | line-search steps | policy step s |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-        for cap in caps:
-            r = full if cap == 0 else measure(algo, batch, cap, args.repeats)
-            k = fisher_stride(b, cap)
-            cos = float(torch.nn.functional.cosine_similarity(r["step"], full["step"], dim=0)) \
-                if float(r["step"].norm()) > 0 and float(full["step"].norm()) > 0 else float("nan")
-            rel = r["gain"] / full["gain"] if full["gain"] else float("nan")
-            lines.append(f"| {cap or 'all'} | {k} | {len(range(0, b, k))} | {cos:.4f} | {rel:.3f} | "
-                         f"{r['kl']:.5f} | {r['ls']:.0f} | {r['seconds']:.3f} |")
-            print(name, cap, f"cos={cos:.4f} gain={rel:.3f} s={r['seconds']:.3f}", flush=True)
-        lines.append("")
-    after = machine()
-    lines += [f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)} (the seconds "
-              "are noisy on a shared machine; the cosines and gains are not timing)."]
     write_report(args.out, lines)
 
 

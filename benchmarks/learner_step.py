@@ -19,33 +19,24 @@ our float32 step's time goes: the matrix products' share (``torch.profiler`` sel
 ``aten::addmm`` inside real steps) and the Python / dispatch cost alone (the same step on 4-4 networks
 and batch 4, where the arithmetic is nil).
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/learner_step.py
+    OMP_NUM_THREADS=1 python -m benchmarks.learner_step
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import os
-import shlex
 import statistics
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
-
 from algos.config import DDPGConfig, NetConfig  # noqa: E402
 from algos.ddpg import DDPG  # noqa: E402
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import header, parser, write_report  # noqa: E402
 
 OBS, ACT, N = 105, 8, 5000
 
@@ -144,14 +135,9 @@ def floor(threads: int) -> tuple[float, float]:
     return fwd, 2 * 256 * 400 * 300 / gemm / 1e9
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--threads", default="1,2", help="comma list of torch thread counts")
-    ap.add_argument("--steps", type=int, default=100, help="gradient steps per measurement")
-    ap.add_argument("--repeats", type=int, default=5, help="alternating measurements per side")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "learner_step.md"))
-    args = ap.parse_args()
-    before = machine()
+def measure(args) -> list[tuple]:
+    """Per torch thread count: the median wall and CPU ms per step of every arm, every wall measurement, one
+    forward pass (ms), the GEMM rate, the tiny step's CPU ms and the profiler's matrix-product share."""
     sides = {"ours": ours(), "ours bf16": ours(matmul_dtype="bfloat16"), "SB3": sb3(), "floor": floor_net()}
     tiny = ours(hidden=(4, 4), batch=4)
     rows = []
@@ -174,19 +160,13 @@ def main() -> None:
         med_c = {k: statistics.median(v) for k, v in cpu.items()}
         rows.append((t, med_w, med_c, wall, fwd, gflops, overhead, mm, prof_total))
         print(t, "wall", med_w, "cpu", med_c, flush=True)
-    after = machine()
+    return rows
 
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/learner_step.py " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:])
-    lines = [
-        "# DDPG learner: milliseconds per gradient step, ours vs Stable-Baselines3",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: nproc={os.cpu_count()}, "
-        f"CPU: {before['cpu']}; Python {before['python']}, torch {before['torch']}.",
-        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)}.",
-        "",
+
+def report(args, rows: list[tuple], before: dict) -> list[str]:
+    lines = header("DDPG learner: milliseconds per gradient step, ours vs Stable-Baselines3", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("stable-baselines3",), before=before, after=machine())
+    lines += [
         f"400-300 relu actor and critic, batch 256, obs 105 / action 8 (Ant-v5), {args.steps} gradient steps "
         f"per measurement, median of {args.repeats} alternating measurements per arm. Floor: ten 400-300 "
         "forward passes on 256 rows, timed as an arm of the same rounds; x floor = ms / floor.",
@@ -202,7 +182,12 @@ def main() -> None:
                 f"| {t} | {clock} | {med['ours']:.2f} | {med['ours'] / fl:.2f} | {med['ours bf16']:.2f} | "
                 f"{med['ours bf16'] / fl:.2f} | {med['SB3']:.2f} | {med['SB3'] / fl:.2f} | {fl:.2f} | "
                 f"{med['SB3'] / med['ours']:.2f}x |")
-    lines += [
+    return lines + breakdown(rows)
+
+
+def breakdown(rows: list[tuple]) -> list[str]:
+    """Every measurement, and where our float32 step's time goes."""
+    lines = [
         "",
         "All wall-clock measurements (ms/step, in the order taken):",
         "",
@@ -239,7 +224,18 @@ def main() -> None:
         "step runs at about 1000 / (ms per step) env steps per second end to end, whatever the collection "
         "speed.",
     ]
-    write_report(args.out, lines)
+    return lines
+
+
+def main() -> None:
+    ap = parser(__doc__, out="learner_step.md")
+    ap.add_argument("--threads", default="1,2", help="comma list of torch thread counts")
+    ap.add_argument("--steps", type=int, default=100, help="gradient steps per measurement")
+    ap.add_argument("--repeats", type=int, default=5, help="alternating measurements per side")
+    args = ap.parse_args()
+    before = machine()
+    rows = measure(args)
+    write_report(args.out, report(args, rows, before))
 
 
 if __name__ == "__main__":

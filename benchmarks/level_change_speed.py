@@ -21,7 +21,7 @@ time of one ``reset`` and the **level-change share**: ``resets x (ms per reset -
 fixed) / collection time``, the fraction of the collection time that level changes cost. Each
 configuration runs ``--rounds`` times, interleaved; the median round is kept.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/level_change_speed.py
+    OMP_NUM_THREADS=1 python -m benchmarks.level_change_speed
 
 Writes ``benchmarks/results/level_change_speed.md`` (itself), including this command and the machine.
 """
@@ -29,23 +29,20 @@ Writes ``benchmarks/results/level_change_speed.md`` (itself), including this com
 from __future__ import annotations
 
 import argparse
-import datetime
-import os
-import platform
-import sys
 import time
-from pathlib import Path
 
 import gymnasium
-import mujoco
 import numpy as np
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
 
 import climb  # noqa: F401  (registers the ids)
 from algos.collector import Collector
+from benchmarks.machine import machine
+from benchmarks.report import header, parser, write_report
 
 MODES = ("fixed", "random", "recompile")
 LOOPS = ("plain", "collector")
+#: ``{(loop, env id, mode): [one result per round]}``
+Results = dict[tuple[str, str, str], list[dict[str, float]]]
 
 
 class Levels(gymnasium.Wrapper):
@@ -130,22 +127,9 @@ def run(loop: str, env_id: str, mode: str, args: argparse.Namespace, seed: int) 
             "episode": float(np.mean(lengths)) if lengths else 0.0}
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--ids", nargs="*", default=["climb/AntSlope-v0", "climb/AntGroovedSlope-v0"])
-    p.add_argument("--loops", nargs="*", default=list(LOOPS), choices=LOOPS)
-    p.add_argument("--envs", type=int, default=4, help="envs stepped together (as one collector's)")
-    p.add_argument("--steps", type=int, default=1000, help="steps of every env per measurement")
-    p.add_argument("--episode-steps", type=int, default=50, help="max_episode_steps (time limit)")
-    p.add_argument("--slope", type=float, nargs=2, default=(0.0, 45.0), help="slope_deg range of the levels")
-    p.add_argument("--friction", type=float, nargs=2, default=(0.5, 1.5), help="friction range of the levels")
-    p.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (median kept)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=str(Path(__file__).parent / "results" / "level_change_speed.md"))
-    args = p.parse_args(argv)
-    load0 = os.getloadavg()[0]
-
-    results: dict[tuple[str, str, str], list[dict[str, float]]] = {}
+def measure(args) -> Results:
+    """Every configuration, interleaved in every round."""
+    results: Results = {}
     for r in range(args.rounds):
         for loop in args.loops:
             for env_id in args.ids:
@@ -155,21 +139,18 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"round {r} {loop:9s} {env_id:26s} {mode:9s} {res['rate']:6.0f} steps/s (cpu), "
                           f"{res['resets']:4d} resets of {res['reset_ms']:.2f} ms, "
                           f"mean episode {res['episode']:.1f} steps", flush=True)
+    return results
 
+
+def report(args, results: Results, before: dict, argv) -> list[str]:
     def median(key: tuple[str, str, str]) -> dict[str, float]:
         runs = sorted(results[key], key=lambda x: x["rate"])
         return runs[len(runs) // 2]
 
-    cmd = " ".join([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))
-    lines = [
-        "# Level-change speed: a new continuous level at every reset vs a fixed level",
-        "",
-        f"Command: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} python {cmd}`",
-        f"Machine: {os.cpu_count()} CPUs ({cpu_model()}), load average {load0:.2f} at the start and "
-        f"{os.getloadavg()[0]:.2f} at the end (other processes share the machine); mujoco "
-        f"{mujoco.__version__}, gymnasium {gymnasium.__version__}, python {platform.python_version()}; "
-        f"date {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M UTC}",
-        "",
+    lines = header("Level-change speed: a new continuous level at every reset vs a fixed level", __file__,
+                   argv, env=("OMP_NUM_THREADS",), packages=("mujoco", "gymnasium"), before=before,
+                   after=machine())
+    lines += [
         f"{args.envs} envs per id, uniform random actions, {args.steps} steps of each env per measurement, "
         f"`max_episode_steps` {args.episode_steps} (random actions end most episodes earlier: see the mean "
         f"length). `fixed`: no level change; `random`: every reset gets `slope_deg` ~ U{tuple(args.slope)} "
@@ -200,9 +181,24 @@ def main(argv: list[str] | None = None) -> int:
             f, r, c = (median((loop, env_id, mode))["reset_ms"] for mode in MODES)
             lines.append(f"* {loop}, {env_id}: in place +{r - f:.2f} ms, recompiling +{c - f:.2f} ms "
                          f"({(c - f) / max(r - f, 1e-9):.0f}x).")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser(__doc__, out="level_change_speed.md")
+    p.add_argument("--ids", nargs="*", default=["climb/AntSlope-v0", "climb/AntGroovedSlope-v0"])
+    p.add_argument("--loops", nargs="*", default=list(LOOPS), choices=LOOPS)
+    p.add_argument("--envs", type=int, default=4, help="envs stepped together (as one collector's)")
+    p.add_argument("--steps", type=int, default=1000, help="steps of every env per measurement")
+    p.add_argument("--episode-steps", type=int, default=50, help="max_episode_steps (time limit)")
+    p.add_argument("--slope", type=float, nargs=2, default=(0.0, 45.0), help="slope_deg range of the levels")
+    p.add_argument("--friction", type=float, nargs=2, default=(0.5, 1.5), help="friction range of the levels")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (median kept)")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    before = machine()
+    results = measure(args)
+    write_report(args.out, report(args, results, before, argv))
     print(f"wrote {args.out}")
     return 0
 

@@ -6,7 +6,7 @@ not learned. Each cell is ``climb eval CHECKPOINT --level slope_deg=S --level gr
 ``climb.courses.Course.with_slope``: 0.1 m deep x 0.2 m wide below 36 degrees, 0.3 m deep x 0.2 m wide
 from 36), the same episodes and seeds in every cell. A cell reads ``mean max distance m (best) · successes``.
 
-    python benchmarks/level_grid.py \\
+    python -m benchmarks.level_grid \\
         benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt \\
         --slopes 20 30 33 36 --grooves preset 0.2x0.2 0.3x0.3 --episodes 5 \\
         --out benchmarks/results/grooved_headline/level_grid_lip.md
@@ -15,19 +15,11 @@ from 36), the same episodes and seeds in every cell. A cell reads ``mean max dis
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import shlex
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for _path in (ROOT, ROOT / "benchmarks"):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
-
-from machine import cpu_model, write_report  # noqa: E402  (benchmarks/machine.py, next to this script)
-
-from cluster.runtime.evaluate import evaluate  # noqa: E402
+from benchmarks.report import header, parser, write_report
+from cluster.runtime.evaluate import evaluate
 
 PRESET = "preset"
 
@@ -72,13 +64,13 @@ def cell_text(result: dict) -> str:
 
 
 def report(checkpoint: str, slopes: list[float], grooves: list[tuple[float, float] | None],
-           results: dict[tuple[float, str], dict], episodes: int, seed: int, command: str) -> list[str]:
+           results: dict[tuple[float, str], dict], episodes: int, seed: int,
+           argv: list[str] | None = None) -> list[str]:
+    """The report; ``argv``: the arguments of its command (default: this process's)."""
     labels = [groove_label(g) for g in grooves]
-    lines = [
-        "# Level grid: the policy's deterministic episodes at slope x groove geometry",
-        "",
-        f"Command: `{command}`",
-        f"Machine: {cpu_model()}; date {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC",
+    lines = header("Level grid: the policy's deterministic episodes at slope x groove geometry", __file__,
+                   argv, packages=("mujoco",))
+    lines += [
         f"Checkpoint: `{checkpoint}`; {episodes} episodes per cell, "
         f"reset seeds {seed}..{seed + episodes - 1}.",
         "",
@@ -94,7 +86,7 @@ def report(checkpoint: str, slopes: list[float], grooves: list[tuple[float, floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = parser(__doc__)
     p.add_argument("checkpoint", help="checkpoint file or run folder (its newest checkpoint)")
     p.add_argument("--slopes", type=float, nargs="+", default=[20.0, 30.0, 36.0], help="degrees")
     p.add_argument("--grooves", type=parse_groove, nargs="+", default=[None, (0.3, 0.3)],
@@ -105,10 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes: {args.episodes} is outside [1, inf)")
-    command = "python benchmarks/level_grid.py " + shlex.join(argv if argv is not None else sys.argv[1:])
     results = run_grid(args.checkpoint, args.slopes, args.grooves, args.episodes, args.seed)
     write_report(args.out, report(args.checkpoint, args.slopes, args.grooves, results, args.episodes,
-                                  args.seed, command))
+                                  args.seed, argv))
     return 0
 
 

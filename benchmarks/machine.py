@@ -1,9 +1,11 @@
-"""Machine description shared by the benchmark reports (benchmarks/ is not a package: scripts import this
-module from their own folder, which Python puts first on sys.path when a script is run)."""
+"""What the benchmark reports say of the machine they ran on: CPU model, core count, load, versions."""
 
 from __future__ import annotations
 
+import os
 import platform
+from collections.abc import Sequence
+from importlib import metadata
 from pathlib import Path
 
 
@@ -18,15 +20,19 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def version(package: str) -> str:
+    """The installed version of a distribution (``stable-baselines3``), read without importing it."""
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def machine() -> dict:
     """``nproc``, ``cpu``, ``python``, ``torch`` version and the 1/5/15-minute ``load`` average, now."""
-    import os
-
-    import torch
-
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {"nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
-            "torch": torch.__version__, "load": load}
+            "torch": version("torch"), "load": load}
 
 
 def fmt_load(m: dict) -> str:
@@ -34,9 +40,7 @@ def fmt_load(m: dict) -> str:
     return "/".join(f"{x:.2f}" for x in m["load"])
 
 
-def write_report(out: str | Path, lines: list[str]) -> None:
-    """Write a report's markdown lines to ``out`` (creating its folder) and print them."""
-    text = "\n".join(lines) + "\n"
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    Path(out).write_text(text)
-    print(text, end="")
+def describe(m: dict, packages: Sequence[str] = ()) -> str:
+    """``nproc=2, CPU: <model>; Python 3.12.3, torch 2.13.0`` and the versions of ``packages`` after them."""
+    versions = [f"Python {m['python']}", f"torch {m['torch']}", *(f"{p} {version(p)}" for p in packages)]
+    return f"nproc={m['nproc']}, CPU: {m['cpu']}; " + ", ".join(versions)

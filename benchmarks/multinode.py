@@ -23,18 +23,14 @@ per iteration, 4 envs per worker) and DDPG (chunks of 64 steps, one gradient ste
 workers, each worker on a core of its own, with a network of ``--gbit`` Gbit/s into the learner's node.
 See the report for the model. The script writes ``benchmarks/results/multinode.md`` itself.
 
-    nice -n 10 .venv/bin/python benchmarks/multinode.py            # defaults: 2 workers x 4 envs, 512 steps
+    nice -n 10 python -m benchmarks.multinode            # defaults: 2 workers x 4 envs, 512 steps
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import datetime as dt
 import os
-import shlex
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -44,13 +40,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from machine import fmt_load, machine, write_report  # noqa: E402  (benchmarks/machine.py)
-
 from algos.storage import TransitionBatch  # noqa: E402
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import ROOT, header, parser, write_report  # noqa: E402
 from cluster.config.loader import load_config  # noqa: E402
 from cluster.runtime.actors import Learner  # noqa: E402
 from cluster.runtime.backend import RayBackend  # noqa: E402
@@ -326,7 +318,7 @@ def part2_lines(args, m: dict, title: str, source: str) -> list[str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, out="multinode.md")
     ap.add_argument("--workers", type=int, default=2, help="workers in each layout (half of them cross)")
     ap.add_argument("--envs-per-worker", type=int, default=4)
     ap.add_argument("--steps", type=int, default=512, help="steps per env per iteration")
@@ -339,12 +331,17 @@ def main() -> None:
                     help="paper part: ms per DDPG gradient step instead of the measured one")
     ap.add_argument("--given-source", default="as given on the command line",
                     help="where --env-rate / --ddpg-step-ms come from (printed in the report)")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "multinode.md"))
     args = ap.parse_args()
     torch.set_num_threads(1)
+    before = machine()
+    results, sizes, m = measure(args)
+    write_report(args.out, report(args, results, sizes, m, before, machine()))
+
+
+def measure(args) -> tuple[dict, dict, dict]:
+    """Part 1's iterations per layout, the batch and weights sizes, and the values part 2 takes."""
     import ray
 
-    before = machine()
     with tempfile.TemporaryDirectory() as tmp:
         cluster = start_cluster(args.workers)
         try:
@@ -358,29 +355,22 @@ def main() -> None:
             ray.shutdown()
             cluster.shutdown()
         m = learner_times(Path(tmp), args.learner_repeats)
-    after = machine()
     one = results["one node"]
     m.update(env_rate=med(one, "env_rate"), driver_per_worker=med(one, "driver_cpu") / args.workers,
              bytes_per_step=sizes["batch"] / (args.envs_per_worker * args.steps),
              trpo_weights=sizes["weights"])
+    return results, sizes, m
+
+
+def report(args, results: dict, sizes: dict, m: dict, before: dict, after: dict) -> list[str]:
     given = dict(m)
     if args.env_rate:
         given["env_rate"] = args.env_rate
     if args.ddpg_step_ms:
         given["ddpg_step"] = args.ddpg_step_ms / 1e3
-    command = "nice -n 10 .venv/bin/python benchmarks/multinode.py " + " ".join(
-        map(shlex.quote, sys.argv[1:]))
-    lines = [
-        "# Several Ray nodes: the cost of crossing nodes, and how far the workers scale",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; machine: "
-        f"nproc={before['nproc']}, CPU: {before['cpu']}; Python {before['python']}, torch {before['torch']}, "
-        f"Ray {ray.__version__}.",
-        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)} (the machine's "
-        "cores were shared with other jobs).",
-        "",
+    lines = header("Several Ray nodes: the cost of crossing nodes, and how far the workers scale", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("ray",), before=before, after=after)
+    lines += [
         *part1_lines(args, results, sizes, m),
         "",
         "## 2. On paper: 2 to 64 workers",
@@ -391,7 +381,7 @@ def main() -> None:
         lines += ["", *part2_lines(args, given, "With the given worker and learner speeds",
                                    f"worker and DDPG speeds {args.given_source}; the TRPO learner as "
                                    "measured")]
-    write_report(args.out, lines)
+    return lines
 
 
 if __name__ == "__main__":

@@ -6,13 +6,13 @@ there with the target's tests only, and writes a report: the score per file and 
 with its diff and a one-line verdict from ``benchmarks/mutation_verdicts.yaml`` (written by whoever
 read the mutant: ``equivalent: ...`` or ``missing test: ...``, then the test that now kills it).
 
-    python benchmarks/mutation.py                         # every target, one core
-    python benchmarks/mutation.py --targets maths ddpg    # some of them
-    python benchmarks/mutation.py --list                  # the targets and their tests
-    python benchmarks/mutation.py --max-children 2 --out benchmarks/results/mutation.md
-    python benchmarks/mutation.py --workdir /tmp/mut --keep ...          # keep mutmut's results, then
-    python benchmarks/mutation.py --workdir /tmp/mut --keep --reuse ...  # rerun only the survivors
-    python benchmarks/mutation.py --from-raw                             # the report of every target's
+    python -m benchmarks.mutation                         # every target, one core
+    python -m benchmarks.mutation --targets maths ddpg    # some of them
+    python -m benchmarks.mutation --list                  # the targets and their tests
+    python -m benchmarks.mutation --max-children 2 --out benchmarks/results/mutation.md
+    python -m benchmarks.mutation --workdir /tmp/mut --keep ...          # keep mutmut's results, then
+    python -m benchmarks.mutation --workdir /tmp/mut --keep --reuse ...  # rerun only the survivors
+    python -m benchmarks.mutation --from-raw                             # the report of every target's
                                                                          # last run, new verdicts
 
 mutmut works in the scratch folder (``--workdir``, default a temporary folder that is deleted afterwards
@@ -24,8 +24,6 @@ mutant's status, the survivors' diffs), so that targets run in different session
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import hashlib
 import json
 import os
@@ -40,10 +38,12 @@ from pathlib import Path
 
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
+from benchmarks.report import RESULTS, header, parser, utc_now, write_report
+from benchmarks.report import ROOT as REPO
+
 PACKAGES = ("algos", "climb", "cluster", "curricula")
 VERDICTS = REPO / "benchmarks" / "mutation_verdicts.yaml"
-RAW = REPO / "benchmarks" / "results" / "raw" / "mutation"
+RAW = RESULTS / "raw" / "mutation"
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ def run_target(name: str, target: Target, workdir: Path, max_children: int, reus
     if run is not None and run.returncode != 0 and not statuses:
         raise RuntimeError(f"mutmut run failed for {name}:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
     result = {"name": name, "target": target, "statuses": statuses, "survivors": survivors,
-              "seconds": seconds, "date": f"{dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M}",
+              "seconds": seconds, "date": utc_now(),
               "source_sha256": _sha256((work / target.source).read_text())}
     save_raw(result, max_children)
     return result
@@ -178,11 +178,8 @@ def save_raw(result: dict, max_children: int, raw: Path = RAW) -> Path:
     raw.mkdir(parents=True, exist_ok=True)
     keep = {k: v for k, v in result.items() if k != "target"}
     keep.update(source=result["target"].source, tests=list(result["target"].tests), max_children=max_children)
-    path = raw / f"{result['name']}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(keep, indent=1, sort_keys=True, ensure_ascii=False) + "\n")
-    tmp.replace(path)
-    return path
+    text = json.dumps(keep, indent=1, sort_keys=True, ensure_ascii=False) + "\n"
+    return write_report(raw / f"{result['name']}.json", text, echo=False)
 
 
 def load_raw(name: str, raw: Path = RAW) -> dict | None:
@@ -205,12 +202,9 @@ def _verdicts() -> dict[str, str]:
 
 def report(results: list[dict], argv: list[str], max_children: int) -> str:
     verdicts = _verdicts()
-    lines = [
-        "# Mutation testing of the learning code (mutmut)",
-        "",
-        f"Command: `python benchmarks/{Path(__file__).name} {' '.join(argv)}`".rstrip() + "  ",
-        f"Date (UTC): {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M}; machine: nproc={os.cpu_count()}, "
-        f"max children {max_children}; mutmut {_mutmut_version()}.",
+    lines = header("Mutation testing of the learning code (mutmut)", __file__, argv, packages=("mutmut",))
+    lines += [
+        f"Max children (mutants at a time): {max_children}.",
         "",
         "Each mutant is one small change mutmut makes to one line (an operator, a constant, a keyword). "
         "*killed*: a fast test (`-m 'not slow'`) of the file's tests failed; *survived*: all passed. "
@@ -273,32 +267,25 @@ def _diff_body(diff: str) -> list[str]:
     return keep or diff.splitlines()[:20]
 
 
-def _mutmut_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("mutmut")
-    except Exception:  # noqa: BLE001 - only for the report line
-        return "?"
+def parse_args(argv: list[str]):
+    p = parser(__doc__, out="mutation.md")
+    p.add_argument("--targets", nargs="+", choices=sorted(TARGETS), default=list(TARGETS))
+    p.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
+    p.add_argument("--workdir", type=Path, default=None, help="scratch folder (default: a temporary one)")
+    p.add_argument("--keep", action="store_true", help="keep the scratch folder")
+    p.add_argument("--reuse", action="store_true",
+                   help="with --workdir of an earlier --keep run: rerun only its survivors against "
+                        "this checkout's tests (sources must be unchanged)")
+    p.add_argument("--from-raw", action="store_true",
+                   help="running nothing: the report of each target's last run saved in "
+                        "benchmarks/results/raw/mutation/, with the current verdicts")
+    p.add_argument("--list", action="store_true", help="print the targets and exit")
+    return p.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--targets", nargs="+", choices=sorted(TARGETS), default=list(TARGETS))
-    parser.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "mutation.md")
-    parser.add_argument("--workdir", type=Path, default=None,
-                        help="scratch folder (default: a temporary one)")
-    parser.add_argument("--keep", action="store_true", help="keep the scratch folder")
-    parser.add_argument("--reuse", action="store_true",
-                        help="with --workdir of an earlier --keep run: rerun only its survivors against "
-                             "this checkout's tests (sources must be unchanged)")
-    parser.add_argument("--from-raw", action="store_true",
-                        help="running nothing: the report of each target's last run saved in "
-                             "benchmarks/results/raw/mutation/, with the current verdicts")
-    parser.add_argument("--list", action="store_true", help="print the targets and exit")
-    args = parser.parse_args(argv)
+    args = parse_args(argv)
     if args.list:
         for name, target in TARGETS.items():
             print(f"{name:<18} {target.source:<32} {' '.join(target.tests)}")
@@ -308,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         missing = sorted(set(args.targets) - {r["name"] for r in results})
         if missing:
             print(f"mutation: no saved run of {' '.join(missing)}", flush=True)
-        args.out.write_text(report(results, argv, args.max_children))
+        write_report(args.out, report(results, argv, args.max_children), echo=False)
         print(f"mutation: report in {args.out}")
         return 0
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="climb-mutation-"))
@@ -320,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
             survived = len(results[-1]["survivors"])
             print(f"mutation: {name}: {len(results[-1]['statuses'])} mutants, {survived} alive, "
                   f"{results[-1]['seconds'] / 60:.1f} min", flush=True)
-            args.out.write_text(report(results, argv, args.max_children))
+            write_report(args.out, report(results, argv, args.max_children), echo=False)
     finally:
         if not args.keep and args.workdir is None:
             shutil.rmtree(workdir, ignore_errors=True)

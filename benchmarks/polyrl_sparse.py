@@ -26,34 +26,24 @@ exploration statistics of the training episodes (fraction that reached the thres
 x-displacement). Every run writes its curve to ``benchmarks/results/raw/polyrl_sparse_<task>_<arm>_seed<N>
 .json`` at each evaluation, and ``--summarize-only`` rebuilds the report from those files.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/polyrl_sparse.py --task hopper --steps 50000 \
+    OMP_NUM_THREADS=1 python -m benchmarks.polyrl_sparse --task hopper --steps 50000 \\
         --seeds 0 1 2 3 4 --eval-every 5000
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import functools
 import json
 import os
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ddpg_hopper import (  # noqa: E402  (benchmarks/ is not a package)
-    RESULTS,
-    base_parser,
-    command_line,
-    curves_table,
-    machine_info,
-    run_arms,
-    spec_from_args,
-)
-from rl_stats import REPS, interval_table, plot_curves, plot_profiles, probability_of_improvement  # noqa: E402
+from benchmarks.ddpg_hopper import base_parser, curves_table, run_arms, spec_from_args
+from benchmarks.machine import machine
+from benchmarks.report import RESULTS, header, utc_now, write_report
+from benchmarks.rl_stats import REPS, interval_table, plot_curves, plot_profiles, probability_of_improvement
 
 
 class SparseXReward(gym.Wrapper):
@@ -171,31 +161,17 @@ def _settings(args, task: SparseTask, threshold: float) -> list[str]:
     ]
 
 
-def write_report(results: list[dict], args, info: dict, started: str, finished: str) -> Path:
-    task = TASKS[args.task]
-    threshold = task.threshold if args.threshold is None else args.threshold
-    arms = [a for a in args.arms if any(r["arm"] == a for r in results)]
-    by = {a: [r for r in results if r["arm"] == a] for a in arms}
-    name = f"polyrl_sparse_{args.task}" if args.task != "hopper" else "polyrl_sparse"
-    lines = [
-        f"# PolyRL vs Gaussian and OU noise on DDPG, sparse {task.env_id.split('-')[0]}",
-        "",
-        "Written by `benchmarks/polyrl_sparse.py` (do not edit by hand).",
-        "",
-        f"- command: `{command_line()}`",
-        f"- machine: nproc={info['nproc']}, CPU: {info['cpu']}, python {info['python']}, load average "
-        f"at start {info['load_at_start']} (shared machine: the runs went side by side, one torch thread "
-        "each, next to other benchmarks)",
-        f"- date (UTC): started {started}, finished {finished}",
-        *_settings(args, task, threshold),
-        "",
-    ]
-    complete = all(r["stopped"] == "steps" for r in results) and results
-    if not complete:
-        lines += ["**Not every run reached its budget** (see the `stopped by` column); the aggregate uses "
-                  "the evaluations each run has.", ""]
+def report_name(args) -> str:
+    """The report's name in benchmarks/results/ (and its pictures')."""
+    return f"polyrl_sparse_{args.task}" if args.task != "hopper" else "polyrl_sparse"
+
+
+def aggregate_lines(results: list[dict], arms: list[str], by: dict[str, list[dict]], task: SparseTask,
+                    name: str) -> list[str]:
+    """rliable's intervals of the run scores and of the training episodes' successes, the probability of
+    improvement of PolyRL, and the pictures (``benchmarks/results/<name>.png``, ``<name>_profile.png``)."""
     scores = {a: [run_score(r, task.max_steps) for r in by[a]] for a in arms}
-    lines += [
+    lines = [
         f"## Aggregate over seeds (rliable; {REPS} bootstrap repetitions)",
         "",
         f"Score of a run: sparse evaluation return over its last {SCORE_LAST} evaluations / {task.max_steps} "
@@ -218,7 +194,6 @@ def write_report(results: list[dict], args, info: dict, started: str, finished: 
         *interval_table(tsucc),
         "",
     ]
-    curves_png = steps_png = None
     steps = sorted(set.intersection(*[{pt["step"] for pt in r["curve"]} for r in results])) if results else []
     if steps and arms:
         mats = {a: np.array([[next(pt["return"] for pt in r["curve"] if pt["step"] == s) / task.max_steps
@@ -230,6 +205,30 @@ def write_report(results: list[dict], args, info: dict, started: str, finished: 
                                   f"sparse {task.env_id}: performance profile of the run scores",
                                   "score (tau)")
         lines += [f"![curves]({curves_png.name})", "", f"![profile]({steps_png.name})", ""]
+    return lines
+
+
+def report(results: list[dict], args, before: dict, started: str) -> list[str]:
+    task = TASKS[args.task]
+    threshold = task.threshold if args.threshold is None else args.threshold
+    arms = [a for a in args.arms if any(r["arm"] == a for r in results)]
+    by = {a: [r for r in results if r["arm"] == a] for a in arms}
+    lines = header(f"PolyRL vs Gaussian and OU noise on DDPG, sparse {task.env_id.split('-')[0]}", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("gymnasium", "rliable"), before=before,
+                   after=machine(), started=started)
+    lines += [
+        "Written by `python -m benchmarks.polyrl_sparse` (do not edit by hand)"
+        + (", rebuilt from the raw runs" if args.summarize_only else "")
+        + ". Shared machine: the runs went side by side, one torch thread each, next to other benchmarks.",
+        "",
+        *_settings(args, task, threshold),
+        "",
+    ]
+    complete = all(r["stopped"] == "steps" for r in results) and results
+    if not complete:
+        lines += ["**Not every run reached its budget** (see the `stopped by` column); the aggregate uses "
+                  "the evaluations each run has.", ""]
+    lines += aggregate_lines(results, arms, by, task, report_name(args))
     lines += [
         "## Evaluation: sparse return (mean ± std over seeds)",
         "",
@@ -261,13 +260,11 @@ def write_report(results: list[dict], args, info: dict, started: str, finished: 
         "comparison is of early learning. An interval that includes the other arm's point, or a probability "
         "of improvement whose interval includes 0.5, is no difference at this budget.",
     ]
-    path = RESULTS / f"{name}.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return lines
 
 
 def main() -> None:
-    p = base_parser(__doc__.splitlines()[0])
+    p = base_parser(__doc__)
     p.add_argument("--task", choices=sorted(TASKS), default="hopper")
     p.add_argument("--threshold", type=float, default=None,
                    help="x-displacement for reward 1 (default: the task's)")
@@ -276,11 +273,10 @@ def main() -> None:
     p.add_argument("--summarize-only", action="store_true", help="rebuild the report from the raw JSON files")
     args = p.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    info = machine_info()
-    started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
+    before = machine()
+    started = utc_now()
     if args.summarize_only:
         results = load_runs(args.task, args.arms, args.seeds)
-        finished = "(rebuilt from raw/ " + started + ")"
     else:
         make_env = functools.partial(make_sparse, args.task, args.threshold)
         specs = []
@@ -291,8 +287,8 @@ def main() -> None:
                     s["exploration_buffer"] = "separate"
                 specs.append(s)
         results = run_arms(specs, args.procs)
-        finished = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
-    print(write_report(results, args, info, started, finished))
+    out = RESULTS / f"{report_name(args)}.md"
+    print(write_report(out, report(results, args, before, started), echo=False))
 
 
 if __name__ == "__main__":

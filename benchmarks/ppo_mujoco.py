@@ -24,15 +24,13 @@ reset of the env) after an interruption; an unfinished run of ours is continued 
 --resume`` from its newest checkpoint (``checkpoint.every`` of the config). The report, Markdown with the
 commands that produced it, and one PNG of the curves per env are rebuilt after every run::
 
-    nohup .venv/bin/python benchmarks/ppo_mujoco.py > runs/ppo_mujoco.log 2>&1 &
+    nohup python -m benchmarks.ppo_mujoco > runs/ppo_mujoco.log 2>&1 &
 
 Needs ``stable-baselines3`` and ``rliable`` (``pip install -e '.[bench]'``).
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import json
 import os
 import shlex
@@ -48,17 +46,11 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-for _path in (ROOT, ROOT / "benchmarks"):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
-
-# benchmarks/ is not a package: these are scripts next to this one
-import rl_stats  # noqa: E402
-from compare_runs import wall_minutes  # noqa: E402
-from machine import fmt_load, machine, write_report  # noqa: E402
-from trpo_hopper import evaluate  # noqa: E402
-
+from benchmarks import rl_stats  # noqa: E402
+from benchmarks.compare_runs import wall_minutes  # noqa: E402
+from benchmarks.machine import fmt_load, machine  # noqa: E402
+from benchmarks.report import ROOT, command, header, parser, utc_now, write_report  # noqa: E402
+from benchmarks.trpo_hopper import evaluate  # noqa: E402
 from cluster.config.loader import load_config  # noqa: E402
 from cluster.outputs import tags  # noqa: E402
 from cluster.outputs.tb import read_scalars  # noqa: E402
@@ -81,10 +73,6 @@ ZOO: dict[str, dict] = {
 CONFIGS = {"Hopper-v5": "configs/hopper_ppo.yaml", "Walker2d-v5": "configs/walker2d_ppo.yaml"}
 IMPLS = ("ours", "sb3")
 _ACTIVATIONS = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}
-
-
-def utc_now() -> str:
-    return dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M")
 
 
 def shown(path: Path) -> str:
@@ -388,27 +376,17 @@ def env_section(env_id: str, runs: list[dict], out: Path) -> list[str]:
             *iqm_lines(runs), "", *curve_lines(env_id, runs, out), ""]
 
 
-def git_commit() -> str:
-    proc = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                          check=False)
-    return proc.stdout.strip() or "unknown"
-
-
-def header(args, runs: list[dict]) -> list[str]:
-    import stable_baselines3
-
-    m = machine()
-    return [
-        "# PPO on MuJoCo: ours (climb train) vs Stable-Baselines3 with rl-baselines3-zoo's hyperparameters",
-        "", "Written by `benchmarks/ppo_mujoco.py` (do not edit by hand).", "",
+def report_header(args, runs: list[dict], argv: list[str] | None) -> list[str]:
+    lines = header("PPO on MuJoCo: ours (climb train) vs Stable-Baselines3 with rl-baselines3-zoo's "
+                   "hyperparameters", __file__, argv, env=("OMP_NUM_THREADS",),
+                   packages=("gymnasium", "stable-baselines3"))
+    return lines + [
+        "Written by `python -m benchmarks.ppo_mujoco` (do not edit by hand); the command above rebuilt this "
+        "report, the runs' own commands are below. The machine is shared with other jobs, so wall times are "
+        "indicative (the sides ran interleaved under the same load); one torch thread per process.", "",
         "- runs merged into this report (each run's own command, UTC start -> finish, load at its end):",
         *[f"  - {r['impl']} {r['env']} seed {r['seed']}: `{r['command']}` ({r['started']} -> "
           f"{r['finished']}, load {r['load']})" for r in runs],
-        f"- report rebuilt {utc_now()} UTC at git commit {git_commit()}",
-        f"- machine: nproc={m['nproc']}, CPU: {m['cpu']}, load now {fmt_load(m)}; shared with other jobs, so "
-        "wall times are indicative (the sides ran interleaved under the same load)",
-        f"- versions: python {m['python']}, torch {m['torch']}, gymnasium {gym.__version__}, "
-        f"stable-baselines3 {stable_baselines3.__version__}; OMP_NUM_THREADS=1, one torch thread per process",
         f"- settings: {args.steps} env steps per run; deterministic evaluation of {args.eval_episodes} "
         f"episodes every {args.eval_every} steps and after the last update, the same reset seeds on both "
         "sides",
@@ -421,9 +399,10 @@ def header(args, runs: list[dict]) -> list[str]:
     ]
 
 
-def summarize(args) -> list[str]:
+def summarize(args, argv: list[str] | None = None) -> list[str]:
+    """The report of the finished runs; ``argv``: the arguments of the command that rebuilt it."""
     runs = load_results(args)
-    lines = header(args, runs)
+    lines = report_header(args, runs, argv)
     for env_id in args.envs:
         mine = [r for r in runs if r["env"] == env_id]
         lines += env_section(env_id, mine, args.out) if mine else [f"## {env_id}", "", "(no run yet)", ""]
@@ -436,7 +415,7 @@ def summarize(args) -> list[str]:
 
 
 def parse_args(argv: list[str] | None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__, out="ppo_mujoco.md")
     p.add_argument("--envs", nargs="+", choices=sorted(ZOO), default=sorted(ZOO), metavar="ENV",
                    help=f"Gymnasium ids (default: all of {sorted(ZOO)})")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -446,7 +425,6 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--eval-episodes", type=int, default=5, help="deterministic episodes per evaluation")
     p.add_argument("--impl", choices=("both", *IMPLS), default="both")
     p.add_argument("--summarize-only", action="store_true", help="only rebuild the report from finished runs")
-    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "ppo_mujoco.md")
     args = p.parse_args(argv)
     n_steps = {ZOO[e]["n_steps"] for e in args.envs}
     if args.steps < 1 or args.eval_episodes < 1 or any(args.eval_every % n or args.eval_every < n
@@ -463,16 +441,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     args.out = args.out.resolve()
     torch.set_num_threads(1)
-    command = "python benchmarks/ppo_mujoco.py " + " ".join(shlex.quote(a) for a in
-                                                            (sys.argv[1:] if argv is None else argv))
+    cmd = command(__file__, argv, env=("OMP_NUM_THREADS",))
     impls = IMPLS if args.impl == "both" else (args.impl,)
     if not args.summarize_only:
         for env_id in args.envs:
             for seed in args.seeds:
                 for impl in impls:  # interleaved, so that both sides see the same machine load over time
-                    run_one(impl, env_id, seed, args, command)
-                    args.out.write_text("\n".join(summarize(args)) + "\n")  # partial results survive
-    write_report(args.out, summarize(args))
+                    run_one(impl, env_id, seed, args, cmd)
+                    write_report(args.out, summarize(args, argv), echo=False)  # partial results survive
+    write_report(args.out, summarize(args, argv))
     return 0
 
 

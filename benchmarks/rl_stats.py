@@ -1,8 +1,8 @@
 """Aggregate statistics over seeds the way the field now reports them (Agarwal et al., NeurIPS 2021,
 "Deep Reinforcement Learning at the Edge of the Statistical Precipice"), through their ``rliable``
 package: interquartile mean (IQM) and mean with stratified-bootstrap confidence intervals, probability of
-improvement, performance profiles, and curves with confidence bands. The benchmark reports import this
-module from their own folder (benchmarks/ is not a package).
+improvement, performance profiles, and curves with confidence bands, for the learning benchmarks' reports
+(``from benchmarks.rl_stats import ...``).
 
 ``rliable`` is a benchmark dependency, not a runtime one: ``pip install -e '.[bench]'``.
 """

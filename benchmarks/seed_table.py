@@ -1,6 +1,6 @@
 """The PolyRL slides' "Few Benchmark Results (Max Return)" table with our TRPO and DDPG rows beside it.
 
-Reads the runs that ``benchmarks/trpo_hopper.py --env <task>-v5 ... --out
+Reads the runs that ``python -m benchmarks.trpo_hopper --env <task>-v5 ... --out
 benchmarks/results/seed_table/trpo_<task>.md`` cached in ``benchmarks/results/seed_table/trpo_hopper_runs/``
 and writes ``benchmarks/results/seed_table.md``: per task, our best and final deterministic evaluation
 return (mean over seeds, and every seed), beside the slides' TRPO and DDPG columns (seeds 000, "Few
@@ -8,22 +8,21 @@ Benchmark Results (Max Return)") and sb3-contrib's published TRPO results at 1M 
 results table, MuJoCo v3 envs). The reference numbers are quoted from those sources; every number of ours
 comes from a run's JSON. The runs themselves (one command per task and seed):
 
-    OMP_NUM_THREADS=1 python benchmarks/trpo_hopper.py --env Hopper-v5 --steps 1000000 --n-steps 1024 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.trpo_hopper --env Hopper-v5 --steps 1000000 --n-steps 1024 \\
         --eval-every 50 --eval-episodes 5 --impl ours --seed-start 0 --seeds 1 \\
         --out benchmarks/results/seed_table/trpo_Hopper.md
-    python benchmarks/seed_table.py
+    python -m benchmarks.seed_table
 """
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 import statistics
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "benchmarks" / "results" / "seed_table" / "trpo_hopper_runs"
-OUT = ROOT / "benchmarks" / "results" / "seed_table.md"
+from benchmarks.report import RESULTS, command, parser, utc_now, write_report
+
+RUNS = RESULTS / "seed_table" / "trpo_hopper_runs"
+OUT = RESULTS / "seed_table.md"
 
 TASKS = ["Swimmer", "Reacher", "Hopper", "HalfCheetah", "Walker2d", "Humanoid"]
 #: seeds 000 (PolyRL slides), "Few Benchmark Results (Max Return)": (TRPO, DDPG); Walker = Walker2d.
@@ -33,8 +32,8 @@ SLIDES = {"Swimmer": (110, 150), "Reacher": (-6.7, -6.6), "Hopper": (2486, 2604)
 SB3_CONTRIB = {"HalfCheetah": 1803, "Hopper": 3372, "Walker2d": 4502, "Swimmer": 359}
 #: CleanRL's published DDPG results at 1M steps (MuJoCo v4, ddpg_continuous_action.py), as quoted in issue 14.
 CLEANRL_DDPG = {"HalfCheetah": 10374, "Hopper": 1577, "Walker2d": 1240}
-#: raw runs of benchmarks/ddpg_hopper.py (Hopper: its own benchmark's runs; others: --env <Task>-v5)
-DDPG_RAW = ROOT / "benchmarks" / "results" / "raw"
+#: raw runs of benchmarks.ddpg_hopper (Hopper: its own benchmark's runs; others: --env <Task>-v5)
+DDPG_RAW = RESULTS / "raw"
 
 
 def load() -> dict[str, list[dict]]:
@@ -76,7 +75,7 @@ def ddpg_lines() -> list[str]:
         "",
         "## DDPG",
         "",
-        "Ours: DDPG (algos.ddpg) as in `benchmarks/ddpg_hopper.py` (64-64 relu actor and critic, Adam 1e-3, "
+        "Ours: DDPG (algos.ddpg) as in `benchmarks.ddpg_hopper` (64-64 relu actor and critic, Adam 1e-3, "
         "batch 128, Gaussian noise 0.1, 5,000 uniform warm-up steps, one gradient step per env step taken "
         "in chunks of 50); other tasks with `--env <Task>-v5 --arms ours`. The budget is what this "
         "machine allows: DDPG here is learner-bound (one gradient step per env step; these runs made "
@@ -112,15 +111,16 @@ def ddpg_lines() -> list[str]:
     return lines
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    parser(__doc__).parse_args(argv)
     by_task = load()
     lines = [
         "# The slides' TRPO / DDPG table, our TRPO and DDPG beside it",
         "",
-        "Written by `python benchmarks/seed_table.py` from the cached runs of `benchmarks/trpo_hopper.py` "
+        f"Written by `{command(__file__, argv)}` from the cached runs of `benchmarks.trpo_hopper` "
         "(commands in its docstring and in each run's report, "
         "`benchmarks/results/seed_table/trpo_<task>.md`); "
-        f"rebuilt {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')} UTC.",
+        f"rebuilt {utc_now()} UTC.",
         "",
         "Ours: TRPO (algos.trpo), 1M env steps, one env, 1024 steps per iteration, 64-64 tanh policy and "
         "value nets, max_kl 0.01, 15 CG iterations, 10 value epochs of minibatch 128, observation "
@@ -161,7 +161,7 @@ def main() -> None:
         "budget there too.",
         *ddpg_lines(),
     ]
-    OUT.write_text("\n".join(lines) + "\n")
+    write_report(OUT, lines, echo=False)
     print(f"wrote {OUT}")
 
 

@@ -7,7 +7,7 @@ Each round measures, one after another on the same machine:
   cores give this env;
 * **ours TRPO**: ``cluster.runtime.driver.train`` with ``--workers`` rollout workers x ``--envs-per-worker``
   envs and ``--trpo-batch`` env steps per update (64-64 tanh nets, the settings of
-  ``benchmarks/end_to_end.py``), env steps per second over the training loop (Ray start-up excluded,
+  ``benchmarks.end_to_end``), env steps per second over the training loop (Ray start-up excluded,
   reported apart), and how the CPU seconds split between the learner, the workers and the driver;
 * **sb3-contrib TRPO**: one env in-process, the same batch and update settings;
 * **ours DDPG** and **SB3 DDPG** (``--ddpg-steps``, one gradient step per env step, 400-300 nets);
@@ -17,9 +17,9 @@ Each round measures, one after another on the same machine:
 A row gives the median over rounds and its ratio to the ceiling of the same round (median of the
 per-round ratios), with every measurement listed. Goal (issue 13): ours TRPO >= 0.85 of the ceiling,
 its learner <= 10% of the run's CPU seconds. The DDPG gradient step against its arithmetic floor is
-measured by ``benchmarks/learner_step.py`` (``benchmarks/results/learner_step.md``).
+measured by ``benchmarks.learner_step`` (``benchmarks/results/learner_step.md``).
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/speed.py            # ~10 minutes on 2 cores
+    OMP_NUM_THREADS=1 python -m benchmarks.speed            # ~10 minutes on 2 cores
 
 Writes ``benchmarks/results/speed.md``.
 """
@@ -27,11 +27,9 @@ Writes ``benchmarks/results/speed.md``.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import multiprocessing as mp
 import os
-import shlex
 import statistics
 import subprocess
 import sys
@@ -41,14 +39,9 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-for p in (str(ROOT), str(HERE)):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-
-from end_to_end import ours, sb3  # noqa: E402  (benchmarks/end_to_end.py)
-from machine import fmt_load, machine, write_report  # noqa: E402
+from benchmarks.end_to_end import ours, sb3  # noqa: E402
+from benchmarks.machine import machine  # noqa: E402
+from benchmarks.report import header, parser, write_report  # noqa: E402
 
 GOAL_TRPO = 0.85
 GOAL_LEARNER_CPU = 0.10
@@ -143,8 +136,30 @@ def rllib(args, epochs: int, minibatch: int) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------
+def run_arm(arm: str, args, logdir: Path) -> dict:
+    """One measurement of ``arm`` (our runs write their folders under ``logdir``)."""
+    if arm == "ceiling":
+        return ceiling(args)
+    if arm == "ours-trpo":
+        r = ours("trpo", args, logdir, 1)
+        r.update(iteration_scalars(logdir / "ours_trpo_1"))
+        return r
+    if arm == "sb3-trpo":
+        sb3_steps = args.trpo_batch * args.sb3_trpo_iterations
+        return sb3("trpo", argparse.Namespace(**{**vars(args), "trpo_steps": sb3_steps}), 1)
+    if arm == "ours-ddpg":
+        return ours("ddpg", args, logdir, 1)
+    if arm == "sb3-ddpg":
+        return sb3("ddpg", args, 1)
+    if arm == "rllib-ppo":
+        return rllib(args, 10, 128)
+    if arm == "rllib-ppo-1step":
+        return rllib(args, 1, args.trpo_batch)
+    raise SystemExit(f"unknown arm {arm!r}")
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, out="speed.md")
     ap.add_argument("--env", default="Ant-v5")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--envs-per-worker", type=int, default=4)
@@ -162,7 +177,6 @@ def main() -> None:
     ap.add_argument("--chunk-steps", type=int, default=64)
     ap.add_argument("--rllib-python", default=None)
     ap.add_argument("--rllib-iters", type=int, default=4)
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "speed.md"))
     args = ap.parse_args()
     import yaml
 
@@ -176,37 +190,54 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="climb_speed_") as tmp:
         for rnd in range(args.rounds):
             for arm in arms:
-                if arm == "ceiling":
-                    r = ceiling(args)
-                elif arm == "ours-trpo":
-                    r = ours("trpo", args, Path(tmp) / f"r{rnd}", 1)
-                    r.update(iteration_scalars(Path(tmp) / f"r{rnd}" / "ours_trpo_1"))
-                elif arm == "sb3-trpo":
-                    sb3_steps = args.trpo_batch * args.sb3_trpo_iterations
-                    sb3_args = argparse.Namespace(**{**vars(args), "trpo_steps": sb3_steps})
-                    r = sb3("trpo", sb3_args, 1)
-                elif arm == "ours-ddpg":
-                    r = ours("ddpg", args, Path(tmp) / f"r{rnd}", 1)
-                elif arm == "sb3-ddpg":
-                    r = sb3("ddpg", args, 1)
-                elif arm == "rllib-ppo":
-                    r = rllib(args, 10, 128)
-                elif arm == "rllib-ppo-1step":
-                    r = rllib(args, 1, args.trpo_batch)
-                else:
-                    raise SystemExit(f"unknown arm {arm!r}")
+                r = run_arm(arm, args, Path(tmp) / f"r{rnd}")
                 r["round"] = rnd
                 runs[arm].append(r)
                 print(f"round {rnd} {arm}: {r['sps']:.0f} env steps/s", flush=True)
     after = machine()
-    raw = Path(args.out).with_suffix(".json")
-    raw.write_text(json.dumps({"argv": sys.argv[1:], "runs": runs}, default=float, indent=1))
+    raw = json.dumps({"argv": sys.argv[1:], "runs": runs}, default=float, indent=1)
+    write_report(Path(args.out).with_suffix(".json"), raw, echo=False)
     write_report(args.out, report(args, arms, runs, before, after))
 
 
+def trpo_lines(args, rs: list[dict], ratios: dict[str, float]) -> list[str]:
+    """Our TRPO: where its CPU seconds go, its goals, every iteration."""
+    share = [r["learner_cpu_s"] / r["cpu_s"] for r in rs if r.get("cpu_s")]
+    per_it = [r["learner_cpu_s"] / args.trpo_iterations for r in rs]
+    lines = [
+        "",
+        "## Our TRPO: where the CPU seconds go",
+        "",
+        "| round | loop s | CPU s (all) | learner CPU s | workers CPU s | driver CPU s | learner share "
+        "| learner CPU s per iteration | Ray start-up s |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *[f"| {r['round']} | {r['loop_s']:.1f} | {r['cpu_s']:.1f} | {r['learner_cpu_s']:.1f} | "
+          f"{r['workers_cpu_s']:.1f} | {r['driver_cpu_s']:.1f} | {r['learner_cpu_s'] / r['cpu_s']:.1%} | "
+          f"{r['learner_cpu_s'] / args.trpo_iterations:.2f} | {r['startup_s']:.1f} |" for r in rs],
+        "",
+        f"- ours TRPO vs the ceiling: **{ratios['ours-trpo']:.2f}** (goal >= {GOAL_TRPO}: "
+        f"**{'met' if ratios['ours-trpo'] >= GOAL_TRPO else 'NOT met'}**)",
+        f"- learner share of the run's CPU seconds: **{statistics.median(share):.1%}** (median; goal <= "
+        f"{GOAL_LEARNER_CPU:.0%}: "
+        f"**{'met' if statistics.median(share) <= GOAL_LEARNER_CPU else 'NOT met'}**); "
+        f"{statistics.median(per_it):.2f} learner CPU s per {args.trpo_batch}-step iteration",
+    ]
+    lines += [
+        "",
+        "Per iteration of each run (from its TensorBoard file: `perf/env_steps_per_sec`, "
+        "`perf/learner_update_sec` = the policy step plus the value fit that overlapped the collection, "
+        "`perf/iteration_sec`). The first iteration has no value fit beside its collection:",
+        "",
+        *[f"- round {r['round']}: steps/s " + ", ".join(f"{v:.0f}" for v in r.get("iter_sps", []))
+          + "; learner s " + ", ".join(f"{v:.2f}" for v in r.get("iter_learner_s", []))
+          + "; iteration s " + ", ".join(f"{v:.2f}" for v in r.get("iter_s", [])) for r in rs],
+    ]
+    if "sb3-trpo" in ratios:
+        lines.append(f"- ours TRPO / sb3-contrib TRPO: {ratios['ours-trpo'] / ratios['sb3-trpo']:.2f}x")
+    return lines
+
+
 def report(args, arms, runs, before, after) -> list[str]:
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/speed.py " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:])
     ceil = {r["round"]: r["sps"] for r in runs.get("ceiling", [])}
     labels = {
         "ceiling": f"ceiling: {args.workers} processes x {args.envs_per_worker} bare `{args.env}`, "
@@ -219,16 +250,10 @@ def report(args, arms, runs, before, after) -> list[str]:
         "rllib-ppo": "RLlib PPO, 10 epochs x minibatch 128 (same layout)",
         "rllib-ppo-1step": "RLlib PPO, one gradient step per batch (its sampling alone)",
     }
-    lines = [
-        "# Training speed against the ceiling of bare environments",
-        "",
-        f"Command: `{command.strip()}`",
-        "",
-        f"Date (UTC): {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')}; "
-        f"machine: nproc={before['nproc']}, CPU: {before['cpu']}; Python {before['python']}, "
-        f"torch {before['torch']}.",
-        f"Load average (1/5/15 min) before: {fmt_load(before)}, after: {fmt_load(after)}.",
-        "",
+    lines = header("Training speed against the ceiling of bare environments", __file__,
+                   env=("OMP_NUM_THREADS",), packages=("stable-baselines3", "sb3-contrib", "ray"),
+                   before=before, after=after)
+    lines += [
         f"{args.rounds} rounds; in each round the arms ran one after another in the order of the table. "
         "A row gives the median env steps/s over rounds and the median over rounds of its ratio to the "
         "ceiling measured in the same round.",
@@ -247,39 +272,7 @@ def report(args, arms, runs, before, after) -> list[str]:
                      + ", ".join(f"{r['sps']:.0f}" for r in rs) + " | "
                      + ", ".join(f"{v:.2f}" for v in vs) + " |")
     if "ours-trpo" in runs:
-        rs = runs["ours-trpo"]
-        share = [r["learner_cpu_s"] / r["cpu_s"] for r in rs if r.get("cpu_s")]
-        per_it = [r["learner_cpu_s"] / args.trpo_iterations for r in rs]
-        lines += [
-            "",
-            "## Our TRPO: where the CPU seconds go",
-            "",
-            "| round | loop s | CPU s (all) | learner CPU s | workers CPU s | driver CPU s | learner share "
-            "| learner CPU s per iteration | Ray start-up s |",
-            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-            *[f"| {r['round']} | {r['loop_s']:.1f} | {r['cpu_s']:.1f} | {r['learner_cpu_s']:.1f} | "
-              f"{r['workers_cpu_s']:.1f} | {r['driver_cpu_s']:.1f} | {r['learner_cpu_s'] / r['cpu_s']:.1%} | "
-              f"{r['learner_cpu_s'] / args.trpo_iterations:.2f} | {r['startup_s']:.1f} |" for r in rs],
-            "",
-            f"- ours TRPO vs the ceiling: **{ratios['ours-trpo']:.2f}** (goal >= {GOAL_TRPO}: "
-            f"**{'met' if ratios['ours-trpo'] >= GOAL_TRPO else 'NOT met'}**)",
-            f"- learner share of the run's CPU seconds: **{statistics.median(share):.1%}** (median; goal <= "
-            f"{GOAL_LEARNER_CPU:.0%}: "
-            f"**{'met' if statistics.median(share) <= GOAL_LEARNER_CPU else 'NOT met'}**); "
-            f"{statistics.median(per_it):.2f} learner CPU s per {args.trpo_batch}-step iteration",
-        ]
-        lines += [
-            "",
-            "Per iteration of each run (from its TensorBoard file: `perf/env_steps_per_sec`, "
-            "`perf/learner_update_sec` = the policy step plus the value fit that overlapped the collection, "
-            "`perf/iteration_sec`). The first iteration has no value fit beside its collection:",
-            "",
-            *[f"- round {r['round']}: steps/s " + ", ".join(f"{v:.0f}" for v in r.get("iter_sps", []))
-              + "; learner s " + ", ".join(f"{v:.2f}" for v in r.get("iter_learner_s", []))
-              + "; iteration s " + ", ".join(f"{v:.2f}" for v in r.get("iter_s", [])) for r in rs],
-        ]
-        if "sb3-trpo" in ratios:
-            lines.append(f"- ours TRPO / sb3-contrib TRPO: {ratios['ours-trpo'] / ratios['sb3-trpo']:.2f}x")
+        lines += trpo_lines(args, runs["ours-trpo"], ratios)
     if "ours-ddpg" in ratios and "sb3-ddpg" in ratios:
         lines.append(f"- ours DDPG / SB3 DDPG: {ratios['ours-ddpg'] / ratios['sb3-ddpg']:.2f}x "
                      "(both are bound by one gradient step per env step; see "

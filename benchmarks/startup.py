@@ -1,7 +1,8 @@
 """Start-up of a local run: from the start of ``climb train`` to the first env step, phase by phase.
 
-Each repeat is a fresh process (``python benchmarks/startup.py --child ...``, spawned by this script) that
-runs ``cluster.commands.cli.main(["train", CONFIG, "--set", ...])`` exactly as ``climb train`` does: local
+Each repeat is a fresh process (``python benchmarks/startup.py --child ...``, spawned by this script in the
+folder of the checkout it measures, with ``PYTHONPATH`` pointing at that checkout) that runs
+``cluster.commands.cli.main(["train", CONFIG, "--set", ...])`` exactly as ``climb train`` does: local
 single-node mode (the embedded ``ray.init(address="local", ...)`` of ``cluster/runtime/driver.py``), the
 shipped config shrunk to one short iteration (``--set``), no progress bar. The child wraps, without changing
 them, the functions the start-up goes through and notes the wall-clock time (``time.time()``, one clock for
@@ -32,13 +33,12 @@ the two alternating repeat by repeat (ABAB...), so the machine's other jobs hit 
 checks that its driver and its Ray workers imported ``cluster`` from the checkout it measures.
 The report goes to ``benchmarks/results/startup.md``.
 
-    nice -n 0 .venv/bin/python benchmarks/startup.py --repeats 5 --baseline ../startup-base
+    python -m benchmarks.startup --repeats 5 --baseline ../startup-base
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import os
 import shlex
@@ -69,9 +69,7 @@ DEFAULT_SETS = ["train.total_steps=64", "train.steps_per_iteration=64", "logging
 # -- child: one measured start-up ---------------------------------------------------------------------
 def child(args) -> None:
     t_spawn = float(args.t_spawn)
-    tree = Path(args.tree).resolve()
-    sys.path.insert(0, str(tree))
-    os.chdir(tree)  # Ray adds the driver's current folder to its workers' sys.path
+    tree = Path(args.tree).resolve()  # this process's folder and first on PYTHONPATH (see run_child)
     marks: dict[str, float] = {}
 
     import ray
@@ -209,14 +207,18 @@ def actor_summary(res: dict) -> dict[str, float]:
 
 
 def run_child(tree: Path, args, out: Path) -> dict:
+    """One measured start-up of ``tree``: this file run as a script (it imports nothing of the repository at
+    its top, so ``cluster`` comes from ``tree``, first on ``PYTHONPATH``), in ``tree``'s folder (Ray adds the
+    driver's current folder to its workers' ``sys.path``)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "--tree", str(tree), "--out", str(out),
            "--config", args.config]
     for item in args.set:
         cmd += ["--set", item]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(tree), env.get("PYTHONPATH", "")) if p)
     t_spawn = time.time()
-    proc = subprocess.run(cmd + ["--t-spawn", repr(t_spawn)], env=env, capture_output=True, text=True,
-                          timeout=600)
+    proc = subprocess.run(cmd + ["--t-spawn", repr(t_spawn)], cwd=tree, env=env, capture_output=True,
+                          text=True, timeout=600)
     if proc.returncode != 0:
         raise RuntimeError(f"child for {tree} failed ({proc.returncode}):\n{proc.stderr[-4000:]}")
     res = json.loads(out.read_text())
@@ -237,8 +239,9 @@ def fmt(x: float) -> str:
     return "-" if x != x else f"{x:.2f}"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def parse_args():
+    p = argparse.ArgumentParser(prog="python -m benchmarks.startup", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--tree", default=str(ROOT), help=argparse.SUPPRESS)
     p.add_argument("--out", help=argparse.SUPPRESS)
@@ -257,12 +260,17 @@ def main() -> None:
     args = p.parse_args()
     if args.set is None:
         args.set = list(DEFAULT_SETS)
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     if args.child:
         child(args)
         return
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from machine import fmt_load, machine, write_report
+    # not at the top: the child runs this file as a script, where benchmarks/ may be of another checkout
+    from benchmarks.machine import machine
+    from benchmarks.report import write_report
 
     trees = {"this checkout": ROOT}
     if args.baseline:
@@ -281,21 +289,21 @@ def main() -> None:
             ph = res["phases"]
             print(f"[{r + 1}/{args.repeats}] {name}: total {ph['total']:.2f} s, cpu {ph['cpu_s']:.1f} s  "
                   + "  ".join(f"{k} {ph[k]:.2f}" for k, _ in PHASES), flush=True)
-    m1 = machine()
+    write_report(args.report, report(args, trees, results, m0, machine()))
+    (tmp / "results.json").write_text(json.dumps(results, indent=1, default=str))
+    print(f"raw results: {tmp / 'results.json'}")
 
-    lines = [
-        "# Start-up of a local run: `climb train` to the first env step",
-        "",
-        f"Produced by `nice -n 0 .venv/bin/python benchmarks/startup.py {shlex.join(sys.argv[1:])}`"
-        f" on {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}.",
-        "",
-        f"Machine: {m0['nproc']} CPUs ({m0['cpu']}), Python {m0['python']}, torch {m0['torch']}; load "
-        f"{fmt_load(m0)} at the start, {fmt_load(m1)} at the end (shared with other jobs).",
-        "",
+
+def report(args, trees: dict[str, Path], results: dict[str, list[dict]], m0: dict, m1: dict) -> list[str]:
+    from benchmarks.report import header
+
+    lines = header("Start-up of a local run: `climb train` to the first env step", __file__,
+                   packages=("ray",), before=m0, after=m1)
+    lines += [
         f"Run: `climb train {args.config} " + " ".join(f"--set {shlex.quote(s)}" for s in args.set)
         + " --no-progress` in local single-node mode (embedded Ray), each repeat a fresh process; "
         f"{args.repeats} repeats per checkout" + (", the checkouts alternating" if len(trees) > 1 else "")
-        + ". Seconds, medians (min-max).",
+        + ". Seconds, medians (min-max). The machine is shared with other jobs.",
         "",
     ]
     names = list(trees)
@@ -321,10 +329,8 @@ def main() -> None:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", "Per repeat (total seconds): " + "; ".join(
         f"{name}: " + ", ".join(f"{res['phases']['total']:.2f}" for res in results[name]) for name in names),
-        "", "Phases: see the docstring of `benchmarks/startup.py`.", ""]
-    write_report(args.report, lines)
-    (tmp / "results.json").write_text(json.dumps(results, indent=1, default=str))
-    print(f"raw results: {tmp / 'results.json'}")
+        "", "Phases: see `python -m benchmarks.startup --help`.", ""]
+    return lines
 
 
 if __name__ == "__main__":

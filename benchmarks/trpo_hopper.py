@@ -18,7 +18,7 @@ The script writes ``benchmarks/results/trpo_hopper.md`` itself (command, machine
 ratios against sb3-contrib measured in the same run, a text learning curve; a PNG curve too
 when matplotlib is installed). Run it in the background, e.g.::
 
-    nohup .venv/bin/python benchmarks/trpo_hopper.py --steps 300000 --seeds 3 > runs/trpo_hopper.log 2>&1 &
+    nohup python -m benchmarks.trpo_hopper --steps 300000 --seeds 3 > runs/trpo_hopper.log 2>&1 &
 
 Each finished run is cached as JSON in ``benchmarks/results/trpo_hopper_runs/`` (keyed by settings);
 the report merges every cached run with the same settings, so seeds can be added by later or
@@ -27,15 +27,9 @@ parallel invocations (``--seed-start 1 --seeds 2 --impl ours``) and ``--summariz
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import datetime as dt
 import json
 import os
-import platform
-import shlex
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -46,15 +40,10 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from machine import cpu_model  # noqa: E402  (benchmarks/machine.py, next to this script)
-
 from algos.collector import Collector  # noqa: E402
 from algos.config import NetConfig, TRPOConfig  # noqa: E402
 from algos.trpo import TRPO  # noqa: E402
+from benchmarks.report import command, header, parser, utc_now, write_report  # noqa: E402
 
 ENV_ID = "Hopper-v5"
 
@@ -219,35 +208,18 @@ def run_sb3(args, seed: int) -> dict:
     return {"impl": "sb3-contrib", "seed": seed, "curve": curve}
 
 
-def machine_info() -> dict:
-    cpu = cpu_model()
-    import sb3_contrib
-
-    return {
-        "nproc": os.cpu_count(),
-        "cpu": cpu,
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "gymnasium": gym.__version__,
-        "sb3_contrib": sb3_contrib.__version__,
-    }
-
-
-def summarize(results: list[dict], args) -> str:
+def summarize(results: list[dict], args, argv: list[str] | None = None) -> str:
+    """The report of the cached runs ``results``; ``argv``: the arguments of the command that rebuilt it."""
     by_impl: dict[str, list[dict]] = {}
     for r in results:
         by_impl.setdefault(r["impl"], []).append(r)
-    info = machine_info()
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False
-        ).stdout.strip()
-    except OSError:
-        commit = "unknown"
-    lines = [
-        f"# TRPO on {args.env}: ours (algos.trpo) vs sb3-contrib TRPO",
-        "",
-        "Written by `benchmarks/trpo_hopper.py` (do not edit by hand).",
+    lines = header(f"TRPO on {args.env}: ours (algos.trpo) vs sb3-contrib TRPO", __file__, argv,
+                   env=("OMP_NUM_THREADS",), packages=("gymnasium", "sb3-contrib"))
+    lines += [
+        "Written by `python -m benchmarks.trpo_hopper` (do not edit by hand); the command above rebuilt "
+        "this report, the runs' own commands are below. The machine is shared with other jobs (load "
+        "averages below): wall times are indicative; both implementations ran interleaved under it. "
+        "OMP_NUM_THREADS=1, torch threads 1.",
         "",
         "- runs merged into this report (each run's own command, UTC start/finish, load average at its end):",
         *[
@@ -256,11 +228,6 @@ def summarize(results: list[dict], args) -> str:
             + (f"; {r['note']}" if r.get("note") else "")
             for r in results
         ],
-        f"- report rebuilt {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M')} UTC at git commit {commit}",
-        f"- machine: nproc={info['nproc']}, CPU: {info['cpu']}. The machine is shared with other jobs "
-        "(load averages above): wall times are indicative; both implementations ran interleaved under it.",
-        f"- versions: python {info['python']}, torch {info['torch']}, gymnasium {info['gymnasium']}, "
-        f"sb3-contrib {info['sb3_contrib']}; OMP_NUM_THREADS=1, torch threads 1",
         f"- settings (both): steps={args.steps}, "
         f"n_steps/iteration={args.n_steps} ({args.envs} env{'s' if args.envs > 1 else ''}), "
         f"64-64 tanh pi and vf, gamma 0.99, lambda 0.95, max_kl 0.01, damping 0.1, cg_iters {args.cg_iters}, "
@@ -279,74 +246,87 @@ def summarize(results: list[dict], args) -> str:
     ]
     stats = {}
     for impl, rs in by_impl.items():
-        finals, last3s, times, bests, cpus = [], [], [], [], []
-        for r in sorted(rs, key=lambda r: r["seed"]):
-            steps, ret, tt = r["curve"][-1][:3]
-            cpu = r["curve"][-1][3] if len(r["curve"][-1]) > 3 else None  # older runs: wall time only
-            cpus.append(cpu)
-            cpu_s = "n/a" if cpu is None else f"{cpu:.0f}"
-            best = max(c[1] for c in r["curve"])
-            last3 = float(np.mean([c[1] for c in r["curve"][-3:]]))
-            finals.append(ret)
-            last3s.append(last3)
-            times.append(tt)
-            bests.append(best)
-            lines.append(
-                f"| {impl} | {r['seed']} | {steps} | {ret:.1f} | {last3:.1f} | {best:.1f} | {tt:.0f} "
-                f"| {cpu_s} |"
-            )
-        mean_cpu = None if any(c is None for c in cpus) else float(np.mean(cpus))
-        stats[impl] = (
-            float(np.mean(finals)),
-            float(np.mean(last3s)),
-            float(np.mean(times)),
-            len(rs),
-            mean_cpu,
-        )
-        lines.append(
-            f"| **{impl} mean** | {len(rs)} seeds | | **{np.mean(finals):.1f}** ± {np.std(finals):.1f} | "
-            f"{np.mean(last3s):.1f} ± {np.std(last3s):.1f} | {np.mean(bests):.1f} | "
-            f"**{np.mean(times):.0f}** | {'n/a' if mean_cpu is None else f'{mean_cpu:.0f}'} |"
-        )
+        rows, stats[impl] = impl_rows(impl, rs)
+        lines += rows
     for ours in [k for k in stats if k.startswith("ours")]:
-        if "sb3-contrib" not in stats:
-            break
-        o, s = stats[ours], stats["sb3-contrib"]
-        lines += [
-            "",
-            f"## Ratios ({ours} / sb3-contrib; means over {o[3]} and {s[3]} seeds, same machine, "
-            "interleaved runs)",
-            "",
-            f"- final eval return: {o[0]:.1f} / {s[0]:.1f} = **{o[0] / s[0]:.2f}**",
-            f"- mean of the last 3 evaluations: {o[1]:.1f} / {s[1]:.1f} = **{o[1] / s[1]:.2f}**",
-            f"- training wall time: {o[2]:.0f} s / {s[2]:.0f} s = **{o[2] / s[2]:.2f}** "
-            f"(speed-up x{s[2] / o[2]:.2f})",
-        ]
-        if o[4] is not None and s[4] is not None:
-            lines.append(
-                f"- training CPU time (this process; insensitive to other jobs' load): {o[4]:.0f} s / "
-                f"{s[4]:.0f} s = **{o[4] / s[4]:.2f}** (speed-up x{s[4] / o[4]:.2f})"
-            )
-        common = sorted({r["seed"] for r in by_impl[ours]} & {r["seed"] for r in by_impl["sb3-contrib"]})
-        for seed in common:
-            ro = next(r for r in by_impl[ours] if r["seed"] == seed)
-            rsb = next(r for r in by_impl["sb3-contrib"] if r["seed"] == seed)
-            lines.append(
-                f"- seed {seed} alone: final {ro['curve'][-1][1]:.1f} vs {rsb['curve'][-1][1]:.1f}, "
-                f"wall time {ro['curve'][-1][2]:.0f} s vs {rsb['curve'][-1][2]:.0f} s "
-                f"(x{rsb['curve'][-1][2] / ro['curve'][-1][2]:.2f})"
-            )
-    lines += ["", "## Learning curves (mean deterministic eval return over seeds)", ""]
+        if "sb3-contrib" in stats:
+            lines += ratio_lines(ours, stats, by_impl)
+    lines += curve_lines(results, by_impl, args.out)
+    return "\n".join(lines)
+
+
+def impl_rows(impl: str, rs: list[dict]) -> tuple[list[str], tuple]:
+    """The table rows of the runs ``rs`` of ``impl`` and of their mean; the means (final return, mean of the
+    last 3, training seconds, runs, training CPU seconds or None)."""
+    lines: list[str] = []
+    finals, last3s, times, bests, cpus = [], [], [], [], []
+    for r in sorted(rs, key=lambda r: r["seed"]):
+        steps, ret, tt = r["curve"][-1][:3]
+        cpu = r["curve"][-1][3] if len(r["curve"][-1]) > 3 else None  # older runs: wall time only
+        cpus.append(cpu)
+        cpu_s = "n/a" if cpu is None else f"{cpu:.0f}"
+        best = max(c[1] for c in r["curve"])
+        last3 = float(np.mean([c[1] for c in r["curve"][-3:]]))
+        finals.append(ret)
+        last3s.append(last3)
+        times.append(tt)
+        bests.append(best)
+        lines.append(
+            f"| {impl} | {r['seed']} | {steps} | {ret:.1f} | {last3:.1f} | {best:.1f} | {tt:.0f} "
+            f"| {cpu_s} |"
+        )
+    mean_cpu = None if any(c is None for c in cpus) else float(np.mean(cpus))
+    lines.append(
+        f"| **{impl} mean** | {len(rs)} seeds | | **{np.mean(finals):.1f}** ± {np.std(finals):.1f} | "
+        f"{np.mean(last3s):.1f} ± {np.std(last3s):.1f} | {np.mean(bests):.1f} | "
+        f"**{np.mean(times):.0f}** | {'n/a' if mean_cpu is None else f'{mean_cpu:.0f}'} |"
+    )
+    return lines, (float(np.mean(finals)), float(np.mean(last3s)), float(np.mean(times)), len(rs), mean_cpu)
+
+
+def ratio_lines(ours: str, stats: dict[str, tuple], by_impl: dict[str, list[dict]]) -> list[str]:
+    """``ours`` against sb3-contrib: the means' ratios, and each seed both ran."""
+    o, s = stats[ours], stats["sb3-contrib"]
+    lines = [
+        "",
+        f"## Ratios ({ours} / sb3-contrib; means over {o[3]} and {s[3]} seeds, same machine, "
+        "interleaved runs)",
+        "",
+        f"- final eval return: {o[0]:.1f} / {s[0]:.1f} = **{o[0] / s[0]:.2f}**",
+        f"- mean of the last 3 evaluations: {o[1]:.1f} / {s[1]:.1f} = **{o[1] / s[1]:.2f}**",
+        f"- training wall time: {o[2]:.0f} s / {s[2]:.0f} s = **{o[2] / s[2]:.2f}** "
+        f"(speed-up x{s[2] / o[2]:.2f})",
+    ]
+    if o[4] is not None and s[4] is not None:
+        lines.append(
+            f"- training CPU time (this process; insensitive to other jobs' load): {o[4]:.0f} s / "
+            f"{s[4]:.0f} s = **{o[4] / s[4]:.2f}** (speed-up x{s[4] / o[4]:.2f})"
+        )
+    common = sorted({r["seed"] for r in by_impl[ours]} & {r["seed"] for r in by_impl["sb3-contrib"]})
+    for seed in common:
+        ro = next(r for r in by_impl[ours] if r["seed"] == seed)
+        rsb = next(r for r in by_impl["sb3-contrib"] if r["seed"] == seed)
+        lines.append(
+            f"- seed {seed} alone: final {ro['curve'][-1][1]:.1f} vs {rsb['curve'][-1][1]:.1f}, "
+            f"wall time {ro['curve'][-1][2]:.0f} s vs {rsb['curve'][-1][2]:.0f} s "
+            f"(x{rsb['curve'][-1][2] / ro['curve'][-1][2]:.2f})"
+        )
+    return lines
+
+
+def curve_lines(results: list[dict], by_impl: dict[str, list[dict]], out: Path) -> list[str]:
+    """The mean curve per implementation (a table and a PNG) and every run's raw curve."""
+    lines = ["", "## Learning curves (mean deterministic eval return over seeds)", ""]
     all_steps = sorted({c[0] for r in results for c in r["curve"]})
-    header = "| steps | " + " | ".join(by_impl) + " |"
-    lines += [header, "|" + "---|" * (len(by_impl) + 1)]
+    head = "| steps | " + " | ".join(by_impl) + " |"
+    lines += [head, "|" + "---|" * (len(by_impl) + 1)]
     for st in all_steps:
         row = [f"{st}"]
         for _impl, rs in by_impl.items():
             vals = [c[1] for r in rs for c in r["curve"] if c[0] == st]
             row.append(f"{np.mean(vals):.1f}" if vals else "")
         lines.append("| " + " | ".join(row) + " |")
-    png = _plot(by_impl, args.out)
+    png = _plot(by_impl, out)
     if png:
         lines += ["", f"![curve]({png.name})"]
     else:
@@ -363,7 +343,7 @@ def summarize(results: list[dict], args) -> str:
         "```",
         "",
     ]
-    return "\n".join(lines)
+    return lines
 
 
 def _plot(by_impl: dict, out: Path) -> Path | None:
@@ -416,7 +396,7 @@ def load_runs(args) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__, out="trpo_hopper.md")
     p.add_argument("--steps", type=int, default=300_000)
     p.add_argument("--seeds", type=int, default=3, help="number of seeds (seed-start .. seed-start+seeds-1)")
     p.add_argument("--seed-start", type=int, default=0)
@@ -434,10 +414,9 @@ def main(argv: list[str] | None = None) -> int:
                         "e.g. fisher_max_samples=0; such runs are reported as their own implementation")
     p.add_argument("--force", action="store_true", help="rerun runs whose cached result exists")
     p.add_argument("--summarize-only", action="store_true", help="only rebuild the report from cached runs")
-    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "trpo_hopper.md")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    command = "python benchmarks/trpo_hopper.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    cmd = command(__file__, argv, env=("OMP_NUM_THREADS",))
     (args.out.parent / "trpo_hopper_runs").mkdir(parents=True, exist_ok=True)
     impls = {"both": ("ours", "sb3"), "ours": ("ours",), "sb3": ("sb3",)}[args.impl]
     if not args.summarize_only:
@@ -448,18 +427,18 @@ def main(argv: list[str] | None = None) -> int:
                 if path.exists() and not args.force:
                     print(f"cached: {path}")
                     continue
-                started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M")
+                started = utc_now()
                 res = run_ours(args, seed) if impl == "ours" else run_sb3(args, seed)
                 res.update(
-                    command=command,
+                    command=cmd,
                     started=started,
-                    finished=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M"),
+                    finished=utc_now(),
                     loadavg=", ".join(f"{x:.2f}" for x in os.getloadavg()),
                 )
                 path.write_text(json.dumps(res))
                 # Rebuild after every run so that partial results survive an interruption.
-                args.out.write_text(summarize(load_runs(args), args))
-    args.out.write_text(summarize(load_runs(args), args))
+                write_report(args.out, summarize(load_runs(args), args, argv), echo=False)
+    write_report(args.out, summarize(load_runs(args), args, argv), echo=False)
     print(f"wrote {args.out}")
     return 0
 

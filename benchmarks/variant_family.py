@@ -7,7 +7,7 @@ angle is the mean over its variants of each variant's share of episodes at the t
 two-level bootstrap (variants resampled, then episodes within each drawn variant), so that it is as wide as
 both the spread between courses and the spread between episodes make it.
 
-    python benchmarks/variant_family.py \\
+    python -m benchmarks.variant_family \\
         benchmarks/results/grooved_headline/curriculum_coarse_resumed/checkpoints/ckpt_001110.pt \\
         --angles 0 10 20 30 36 --seeds 1000-1009 --episodes 5 --out benchmarks/results/variants.md
 """
@@ -15,23 +15,14 @@ both the spread between courses and the spread between episodes make it.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import shlex
 import sys
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-for _path in (ROOT, ROOT / "benchmarks"):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
-
-from machine import cpu_model, write_report  # noqa: E402  (benchmarks/machine.py, next to this script)
-
-from cluster.outputs.report import REPS, bootstrap_mean  # noqa: E402
-from cluster.outputs.report import parse_seeds as report_seeds  # noqa: E402
-from cluster.outputs.report import variant_family as run_family  # noqa: E402
+from benchmarks.report import header, parser, write_report
+from cluster.outputs.report import REPS, bootstrap_mean
+from cluster.outputs.report import parse_seeds as report_seeds
+from cluster.outputs.report import variant_family as run_family
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -53,12 +44,11 @@ def angle_row(angle: float, by_seed: dict[int, list[dict]]) -> tuple[str, float]
 
 
 def report(checkpoint: str, results: dict[float, dict[int, list[dict]]], seeds: list[int], episodes: int,
-           episode_seed: int, command: str) -> list[str]:
-    lines = [
-        "# The variant family: success on courses no training run used",
-        "",
-        f"Command: `{command}`",
-        f"Machine: {cpu_model()}; date {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC",
+           episode_seed: int, argv: list[str] | None = None) -> list[str]:
+    """The report; ``argv``: the arguments of its command (default: this process's)."""
+    lines = header("The variant family: success on courses no training run used", __file__, argv,
+                   packages=("mujoco",))
+    lines += [
         f"Checkpoint: `{checkpoint}`; variant seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}), {episodes} "
         f"deterministic episodes each (reset seeds {episode_seed}..{episode_seed + episodes - 1}).",
         "",
@@ -83,7 +73,7 @@ def report(checkpoint: str, results: dict[float, dict[int, list[dict]]], seeds: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = parser(__doc__)
     p.add_argument("checkpoint", help="checkpoint file or run folder (its newest checkpoint)")
     p.add_argument("--angles", type=float, nargs="+", default=[0.0, 10.0, 20.0, 30.0, 36.0],
                    help="steepest slope of the variants (degrees)")
@@ -95,10 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes: {args.episodes} is outside [1, inf)")
-    command = "python benchmarks/variant_family.py " + shlex.join(argv if argv is not None else sys.argv[1:])
     results = run_family(args.checkpoint, args.angles, args.seeds, args.episodes, args.episode_seed)
     write_report(args.out, report(args.checkpoint, results, args.seeds, args.episodes, args.episode_seed,
-                                  command))
+                                  argv))
     return 0
 
 

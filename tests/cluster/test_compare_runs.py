@@ -1,4 +1,4 @@
-"""benchmarks/compare_runs.py on real event files: a resumed run's wall time leaves out the gap."""
+"""benchmarks.compare_runs on real event files: a resumed run's wall time leaves out the gap."""
 
 from __future__ import annotations
 
@@ -7,11 +7,7 @@ from pathlib import Path
 
 from torch.utils.tensorboard import SummaryWriter
 
-from tests.script_module import load_script
-
-
-def _module():
-    return load_script("benchmarks/compare_runs.py")
+from benchmarks import compare_runs as mod
 
 
 def _segment(run: Path, steps: range, start: float) -> None:
@@ -23,7 +19,6 @@ def _segment(run: Path, steps: range, start: float) -> None:
 
 
 def test_wall_minutes_sums_the_segments_of_a_resumed_run(tmp_path):
-    mod = _module()
     now = time.time()
     _segment(tmp_path, range(0, 1100, 100), now)                  # 10 minutes of points
     _segment(tmp_path, range(1100, 1600, 100), now + 3600.0)      # resumed an hour later: 4 minutes

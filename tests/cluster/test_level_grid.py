@@ -1,4 +1,4 @@
-"""benchmarks/level_grid.py on the committed fourth headline run's checkpoint: real episodes per cell."""
+"""benchmarks.level_grid on the committed fourth headline run's checkpoint: real episodes per cell."""
 
 from __future__ import annotations
 
@@ -6,17 +6,13 @@ import argparse
 
 import pytest
 
-from tests.script_module import REPO, load_script
+from benchmarks import level_grid as mod
+from tests.script_module import REPO
 
 CKPT = REPO / "benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt"
 
 
-def _module():
-    return load_script("benchmarks/level_grid.py")
-
-
 def test_groove_specs_are_parsed_and_bad_ones_refused():
-    mod = _module()
     assert mod.parse_groove("preset") is None
     assert mod.parse_groove("0.3x0.2") == (0.3, 0.2)
     for bad in ("0.3", "deep", "0x0.2", "0.2x-1"):
@@ -27,12 +23,11 @@ def test_groove_specs_are_parsed_and_bad_ones_refused():
 
 
 def test_grid_report_from_real_episodes(tmp_path):
-    mod = _module()
     out = tmp_path / "grid.md"
     assert mod.main([str(CKPT), "--slopes", "36", "--grooves", "preset", "0.3x0.2", "0.1x0.2",
                      "--episodes", "1", "--out", str(out)]) == 0
     text = out.read_text()
-    assert "Command: `python benchmarks/level_grid.py " in text and "--slopes 36" in text
+    assert "Command: `python -m benchmarks.level_grid " in text and "--slopes 36" in text
     row = next(line for line in text.splitlines() if line.startswith("| 36 |"))
     cells = [c.strip() for c in row.strip("|").split("|")][1:]
     assert len(cells) == 3 and all(c.endswith("/1") for c in cells)
@@ -42,7 +37,6 @@ def test_grid_report_from_real_episodes(tmp_path):
 
 
 def test_bad_episodes_refused(capsys):
-    mod = _module()
     with pytest.raises(SystemExit):
         mod.main([str(CKPT), "--episodes", "0", "--out", "unused.md"])
     assert "--episodes" in capsys.readouterr().err

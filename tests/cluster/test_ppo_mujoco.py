@@ -1,4 +1,4 @@
-"""benchmarks/ppo_mujoco.py: the configs carry the zoo's numbers, runs resume, and the report is built from
+"""benchmarks.ppo_mujoco: the configs carry the zoo's numbers, runs resume, and the report is built from
 finished runs (a real SB3 PPO of a few rollouts; ours' side from event files written here)."""
 
 from __future__ import annotations
@@ -9,11 +9,13 @@ import pytest
 from torch.utils.tensorboard import SummaryWriter
 
 from cluster.outputs import tags
-from tests.script_module import load_script
 
 
 def _module():
-    return load_script("benchmarks/ppo_mujoco.py")
+    # imported by the tests, not at collection: the module sets OMP_NUM_THREADS for the processes it starts
+    import benchmarks.ppo_mujoco
+
+    return benchmarks.ppo_mujoco
 
 
 def _args(mod, tmp_path, *extra: str):
@@ -97,7 +99,7 @@ def test_the_report_merges_the_finished_runs(tmp_path):
         for seed in (0, 1):
             curve = [[512, 10.0 + seed], [1024, 20.0 + seed], [1536, 40.0 + seed + (impl == "sb3")]]
             res = dict(impl=impl, env="Hopper-v5", seed=seed, curve=curve, wall=30.0, train=20.0, resumes=0,
-                       command="python benchmarks/ppo_mujoco.py", started="s", finished="f", load="1/1/1")
+                       command="python -m benchmarks.ppo_mujoco", started="s", finished="f", load="1/1/1")
             mod.result_path(args, impl, "Hopper-v5", seed).write_text(json.dumps(res))
     assert mod.main(["--envs", "Hopper-v5", "--summarize-only", "--out", str(args.out), *extra]) == 0
     text = args.out.read_text()

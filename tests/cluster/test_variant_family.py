@@ -1,4 +1,4 @@
-"""benchmarks/variant_family.py: the interval and the report, from real episodes of a committed checkpoint."""
+"""benchmarks.variant_family: the interval and the report, from real episodes of a committed checkpoint."""
 
 from __future__ import annotations
 
@@ -7,17 +7,13 @@ import argparse
 import numpy as np
 import pytest
 
-from tests.script_module import REPO, load_script
+from benchmarks import variant_family as mod
+from tests.script_module import REPO
 
 CKPT = REPO / "benchmarks/results/grooved_headline/curriculum_std037_lip/checkpoints/ckpt_000611.pt"
 
 
-def _module():
-    return load_script("benchmarks/variant_family.py")
-
-
 def test_seed_lists_are_parsed_and_bad_ones_refused():
-    mod = _module()
     assert mod.parse_seeds("1000-1003") == [1000, 1001, 1002, 1003] and mod.parse_seeds("3,7") == [3, 7]
     for bad in ("x", "5-2", "-3,1", ""):
         with pytest.raises(argparse.ArgumentTypeError, match="--seeds"):
@@ -25,7 +21,6 @@ def test_seed_lists_are_parsed_and_bad_ones_refused():
 
 
 def test_the_two_level_interval_holds_the_mean_and_widens_with_the_spread_between_variants():
-    mod = _module()
     same = np.tile([1.0, 0.0, 1.0, 0.0], (6, 1))  # every variant alike: only episodes vary
     apart = np.array([[1.0] * 4] * 3 + [[0.0] * 4] * 3)  # the same mean, all of it between variants
     m1, lo1, hi1 = mod.bootstrap_mean(same, reps=2000)
@@ -36,12 +31,11 @@ def test_the_two_level_interval_holds_the_mean_and_widens_with_the_spread_betwee
 
 
 def test_family_report_from_real_episodes(tmp_path):
-    mod = _module()
     out = tmp_path / "variants.md"
     assert mod.main([str(CKPT), "--angles", "10", "--seeds", "1000,1001", "--episodes", "1",
                      "--out", str(out)]) == 0
     text = out.read_text()
-    assert "Command: `python benchmarks/variant_family.py " in text and "--angles 10" in text
+    assert "Command: `python -m benchmarks.variant_family " in text and "--angles 10" in text
     row = next(line for line in text.splitlines() if line.startswith("| 10 | 2 x 1 |"))
     assert row.count("[") == 2
     per_variant = [line for line in text.splitlines() if line.startswith("| 10 |")][-1]
