@@ -15,10 +15,12 @@ normally; losing more workers than allowed writes one and raises :class:`Workers
 that refuses a curriculum level writes one and raises ``LevelRejectedError`` (exit code 2 in the CLI).
 
 Several nodes (``cluster.runtime.run``): the workers are spread over the nodes, the learner goes where its
-resources are, and ``workers.json`` names the node of every actor. A lost worker node is a worker fault
-like any other (its workers come back on the nodes that have room); a lost learner node is a learner
-death. The batches of workers on other nodes are copied onto the learner's node as they arrive, so a node
-lost after that takes none of them with it (one lost before its copy ends the run with a checkpoint).
+resources are (a CPU learner: the driver's node), and ``workers.json`` names the node of every actor. A
+lost worker node is a worker fault like any other (its workers come back on the nodes that have room, or
+the run goes on without them until they do); a lost learner node is a learner death. What Ray prints about
+a lost node is one line each on the terminal, whole in ``ray_messages.log`` of the run folder. The
+batches of workers on other nodes are copied onto the learner's node as they arrive, so a node lost after
+that takes none of them with it (one lost before its copy ends the run with a checkpoint).
 
 Transfer (``transfer:`` in the config, thesis 4.9): a fresh run validates the source checkpoint before
 any actor starts, sends its algorithm state to the learner (``Learner.load_pretrained``: load, optional
@@ -44,9 +46,14 @@ from cluster.errors import LearnerDiedError, LevelRejectedError, WorkersLostErro
 from cluster.runtime.backend import RayBackend
 from cluster.runtime.placement import workers_for_resume
 from cluster.runtime.prepare import prepare
+from cluster.runtime.ray_messages import keep_ray_messages
 from cluster.runtime.run import Run
 
-__all__ = ["LearnerDiedError", "WorkersLostError", "init_ray", "run_loop", "train"]
+__all__ = ["RAY_MESSAGES_FILE", "LearnerDiedError", "WorkersLostError", "init_ray", "run_loop", "train"]
+
+#: the run folder's file of Ray's messages about its processes (``cluster.runtime.ray_messages``): on the
+#: terminal each is one line
+RAY_MESSAGES_FILE = "ray_messages.log"
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +124,7 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
     started_ray = init_ray(cfg, address)
     run = None
     restore_sigterm = _sigterm_as_interrupt()
+    restore_printing = keep_ray_messages(run_dir / RAY_MESSAGES_FILE)
     try:
         backend = backend if backend is not None else RayBackend()
         if resume is not None:
@@ -131,6 +139,7 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
         return summary
     finally:
         restore_sigterm()
+        restore_printing()
         if run is not None:
             run.close()
         if started_ray:

@@ -42,7 +42,7 @@ from cluster.outputs import tags  # noqa: E402
 from cluster.outputs.checkpoint import checkpoint_path, list_checkpoints, load_checkpoint  # noqa: E402
 from cluster.outputs.tb import read_scalars  # noqa: E402
 from cluster.runtime.backend import InlineBackend, RayBackend  # noqa: E402
-from cluster.runtime.driver import LearnerDiedError, train  # noqa: E402
+from cluster.runtime.driver import RAY_MESSAGES_FILE, LearnerDiedError, train  # noqa: E402
 from cluster.runtime.placement import check_nodes_hold_workers, workers_that_fit  # noqa: E402
 from cluster.runtime.prepare import prepare  # noqa: E402
 from cluster.runtime.run import Run  # noqa: E402
@@ -237,7 +237,7 @@ def test_a_lost_node_s_worker_comes_back_on_the_other_and_nothing_is_lost(cluste
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_a_worker_no_node_has_room_for_is_left_out_until_a_node_joins(cluster, tmp_path, caplog):
+def test_a_worker_no_node_has_room_for_is_left_out_until_a_node_joins(cluster, tmp_path, caplog, capsys):
     """Shrink, then grow: each worker needs a `far` resource, one per node. The node of one is lost and no
     node has room for its restart: after workers.recovery_timeout_s the run goes on with the other (half
     the envs per iteration), then a new node joins, the worker comes back on it and the run ends at its
@@ -274,6 +274,11 @@ def test_a_worker_no_node_has_room_for_is_left_out_until_a_node_joins(cluster, t
     assert "rollout worker 1 is back" in caplog.text
     info = workers_file(tmp_path)
     assert info["workers"][1]["node_id"] == joined[0].node_id and not info["workers"][1]["away"]
+    # what Ray says of the lost node: whole in the run folder, one line each on the terminal
+    kept = (tmp_path / RAY_MESSAGES_FILE).read_text()
+    assert "Raylet is terminated" in kept or "marked dead" in kept
+    shown = capsys.readouterr().out
+    assert "[state-dump]" not in shown and f"lines: {tmp_path / RAY_MESSAGES_FILE}]" in shown
     assert load_checkpoint(tmp_path)["counters"]["total_steps"] == result["total_steps"]
 
 
