@@ -29,6 +29,7 @@ The plain Ray CLI does the same without this module::
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import shlex
 import socket
@@ -222,9 +223,35 @@ def submit_entrypoint(address: str, entrypoint: str, working_dir: str | Path | N
         runtime_env = {"env_vars": {"PYTHONUNBUFFERED": "1", **(env_vars or {})}}
     else:
         runtime_env = build_runtime_env(root, excludes, env_vars)
-    return _client(address).submit_job(
-        entrypoint=entrypoint, runtime_env=runtime_env, metadata=metadata, submission_id=submission_id
-    )
+    client = _client(address)
+    with _quiet(PACKAGING_LOGGERS):
+        return client.submit_job(
+            entrypoint=entrypoint, runtime_env=runtime_env, metadata=metadata, submission_id=submission_id
+        )
+
+
+#: Ray's loggers that narrate the upload of the working dir, and the level below which they are quiet here:
+#: "Creating a file package ...", "Uploading package gcs://...", "Ignoring upload ... .gitignore" (INFO), and
+#: "Directory '.git' is now ignored by default ..." (a WARNING about a default the upload does not rely on:
+#: ``job_excludes`` names what stays behind)
+PACKAGING_LOGGERS = {"ray._private.runtime_env.packaging": logging.WARNING,
+                     "ray._private.runtime_env.working_dir": logging.ERROR,
+                     "ray.dashboard.modules.dashboard_sdk": logging.WARNING,
+                     "ray.dashboard.modules.job.sdk": logging.WARNING}
+
+
+@contextlib.contextmanager
+def _quiet(levels: dict[str, int]):
+    """Each named logger at least at its level while the block runs."""
+    loggers = {logging.getLogger(name): level for name, level in levels.items()}
+    before = {lg: lg.level for lg in loggers}
+    for lg, level in loggers.items():
+        lg.setLevel(max(lg.getEffectiveLevel(), level))
+    try:
+        yield
+    finally:
+        for lg, level in before.items():
+            lg.setLevel(level)
 
 
 def submit_train(config_path: str | Path, address: str, overrides: Sequence[str] = (),

@@ -311,6 +311,20 @@ CHECK_UPLOAD = (
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
+def test_the_upload_of_the_sources_is_not_narrated(head):
+    """Ray's packaging loggers say "Creating a file package ...", "Pushing file package ...", "Successfully
+    pushed ..." at INFO for every submission: not what a user of `climb submit` asks about (a process of its
+    own: Ray's log handler writes to the stderr of its import)."""
+    script = (f"from cluster.commands.submit import submit_entrypoint; "
+              f"print('JOB', submit_entrypoint({head.address!r}, 'true'))")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and "JOB raysubmit_" in proc.stdout, proc.stdout + proc.stderr
+    assert "package" not in proc.stderr and "ignored by default" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
 def test_job_runs_in_the_uploaded_working_dir_and_succeeds(head):
     job_id = submit_entrypoint(head.address, shlex.join([sys.executable, "-c", CHECK_UPLOAD]))
     result = wait_for_job(head.address, job_id, timeout=120)
