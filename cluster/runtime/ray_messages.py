@@ -19,6 +19,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import ray._private.worker as ray_worker
+
 __all__ = ["FIRST_LINE_CHARS", "keep_ray_messages"]
 
 #: the most of a message's first line shown on the terminal
@@ -28,10 +30,6 @@ FIRST_LINE_CHARS = 200
 def keep_ray_messages(path: Path) -> Callable[[], None]:
     """Shorten the ``(raylet)`` messages this driver prints, keep them whole in ``path``; returns the
     function that puts Ray's printing back."""
-    try:
-        import ray._private.worker as ray_worker
-    except ImportError:
-        return lambda: None
     original = getattr(ray_worker, "print_to_stdstream", None)
     if not callable(original):
         return lambda: None
