@@ -18,7 +18,11 @@ import numbers
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["Curriculum", "EpisodeRecord", "check_env_index", "level_names", "level_value"]
+__all__ = ["VALUE_KEY", "Curriculum", "EpisodeRecord", "check_env_index", "level_names", "level_value"]
+
+#: The level option a level is summarised by unless the config names another (``curriculum.value_key``):
+#: the slope, so that the curves, the per-level statistics and the progress bar show slopes.
+VALUE_KEY = "slope_deg"
 
 #: One finished episode as the driver hands it over: a dict with at least ``env_id`` (the global env id,
 #: ``worker_index * envs_per_worker + k``), ``level`` (the reset options it ran at), ``return``,
@@ -69,18 +73,28 @@ class Curriculum(abc.ABC):
         curriculum.eval_levels()                      # the levels the deterministic evaluations run at
         curriculum.state_dict() / load_state_dict()   # checkpoints: the round trip is exact
 
-    Subclasses implement :meth:`update`, :meth:`level_for`, :meth:`all_levels`, :meth:`state_dict` and
-    :meth:`load_state_dict`; :meth:`levels`, :meth:`eval_levels` (all levels), :meth:`values` and
-    :meth:`metrics` (none) come for free. ``state_dict()`` must return only plain containers (dict, list,
-    str, int, float, bool, None) so that checkpoints load with ``torch.load(weights_only=True)``, and
-    ``level_for`` must hand out a fresh copy every call.
+    A kind is a subclass that names its ``kind`` and its ``config_class`` and implements :meth:`_setup`,
+    :meth:`update`, :meth:`level_for`, :meth:`all_levels`, :meth:`state_dict` and :meth:`load_state_dict`.
+    The constructor is this class's: it checks the arguments, keeps ``config``, ``num_envs`` and
+    ``value_key``, then calls :meth:`_setup` for the kind's own state. :meth:`levels`,
+    :meth:`eval_levels` (all levels), :meth:`values` and :meth:`metrics` (none) come for free.
+    ``state_dict()`` must return only plain containers (dict, list, str, int, float, bool, None) so that
+    checkpoints load with ``torch.load(weights_only=True)``, and ``level_for`` must hand out a fresh copy
+    every call.
 
     Args:
+        config: the kind's config dataclass (an instance of ``config_class``).
         num_envs: the run's total number of envs (``num_workers * envs_per_worker``).
         value_key: the level key that :meth:`values` reads (``slope_deg``: the curves show slopes).
+        seed: seeds the kinds that draw levels at random (each keeps its generator in its state); the
+            others ignore it.
     """
 
+    #: The kind's name: ``curriculum.kind`` in a config, and the ``kind`` of its state dicts.
     kind = "base"
+    #: The kind's config dataclass (``curricula.config``; the ``curriculum.<kind>`` sub-section of a config).
+    #: A config of another class is refused; ``object`` takes any.
+    config_class: type = object
     #: Width of the bins that the per-level statistics (``curricula.stats``) group level values into;
     #: 0 for curricula whose levels are a short list of exact values.
     value_bin = 0.0
@@ -89,13 +103,22 @@ class Curriculum(abc.ABC):
     #: a kind whose level is the same for every env has none.
     per_env_keys: tuple[str, ...] = ()
 
-    def __init__(self, num_envs: int, value_key: str = "slope_deg") -> None:
+    def __init__(self, config: Any, num_envs: int, value_key: str = VALUE_KEY, seed: int = 0) -> None:
+        if not isinstance(config, self.config_class):
+            raise ValueError(f"{self.kind}: {config!r:.60} is not a {self.config_class.__name__}")
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs: {num_envs!r} is outside [1, inf)")
         if not isinstance(value_key, str) or not value_key:
             raise ValueError(f"value_key: {value_key!r} must be a non-empty string")
+        self.config = config
         self.num_envs = num_envs
         self.value_key = value_key
+        self._setup(seed)
+
+    @abc.abstractmethod
+    def _setup(self, seed: int) -> None:
+        """Build the kind's own state from ``self.config`` (``num_envs`` and ``value_key`` are set);
+        ``seed`` seeds its generator, if it draws at random."""
 
     @abc.abstractmethod
     def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:

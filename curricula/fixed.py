@@ -16,11 +16,10 @@ class FixedLevel(Curriculum):
     count survives a checkpoint round trip."""
 
     kind = "fixed"
+    config_class = FixedConfig
 
-    def __init__(self, config: FixedConfig, num_envs: int, value_key: str = "slope_deg",
-                 seed: int = 0) -> None:
-        super().__init__(num_envs, value_key)
-        self._level = copy.deepcopy(config.level)
+    def _setup(self, seed: int) -> None:
+        self._level = copy.deepcopy(self.config.level)
         self.episodes_seen = 0
 
     def update(self, episodes: Sequence[EpisodeRecord], env_step: int) -> None:

@@ -44,28 +44,23 @@ from curricula.episodes import check_update, competence, generator_from_state, n
 
 
 class LearningProgressCurriculum(Curriculum):
-    """ALP-GMM over the continuous options of ``config.ranges``; see the module docstring.
-
-    Args:
-        config: the ranges, the base options, the statistic and the mixture's settings.
-        num_envs: the run's number of envs (each samples its own levels).
-        value_key: the level option :meth:`values` reads.
-        seed: seeds the kind's generator (samples and mixture fits); its state is in :meth:`state_dict`.
-    """
+    """ALP-GMM over the continuous options of ``config.ranges``, each env sampling its own levels; see the
+    module docstring. The config holds the ranges, the base options, the statistic and the mixture's
+    settings; ``seed`` seeds the kind's generator (samples and mixture fits), whose state is in
+    :meth:`state_dict`."""
 
     kind = "learning_progress"
+    config_class = LearningProgressConfig
     per_env_keys = ("current",)
 
-    def __init__(self, config: LearningProgressConfig, num_envs: int, value_key: str = "slope_deg",
-                 seed: int = 0) -> None:
-        super().__init__(num_envs, value_key)
-        self.config = config
+    def _setup(self, seed: int) -> None:
+        config = self.config
         self._base = copy.deepcopy(config.base)  # the config's dicts are the caller's: nothing shared
         self._keys = list(config.ranges)
         self._low = np.array([config.ranges[k][0] for k in self._keys])
         self._high = np.array([config.ranges[k][1] for k in self._keys])
-        if value_key in config.ranges:  # continuous values: the per-level statistics use 10 bins
-            low, high = config.ranges[value_key]
+        if self.value_key in config.ranges:  # continuous values: the per-level statistics use 10 bins
+            low, high = config.ranges[self.value_key]
             self.value_bin = (high - low) / 10
         self._rng = new_generator(seed)
         # -- 3. the history: a ring buffer of normalised params, competence and ALP
@@ -79,7 +74,7 @@ class LearningProgressCurriculum(Curriculum):
         self.fits = 0
         self._mixture: dict[str, list] | None = None
         # -- 1. every env starts at a sampled level
-        self._current = [self._sample() for _ in range(num_envs)]
+        self._current = [self._sample() for _ in range(self.num_envs)]
 
     # -- levels and the unit cube
 

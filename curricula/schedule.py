@@ -24,24 +24,17 @@ def _number(value: Any) -> bool:
 
 
 class ScheduleCurriculum(Curriculum):
-    """Piecewise-constant (or piecewise-linear) levels by env step; see the module docstring.
-
-    Args:
-        config: the steps, their levels and whether to interpolate.
-        num_envs: the run's number of envs (all get the same level).
-        value_key: the level option :meth:`values` reads.
-        seed: unused (the kind draws nothing at random).
-    """
+    """Piecewise-constant (or piecewise-linear) levels by env step, the same for every env; see the module
+    docstring. The config holds the steps, their levels and whether to interpolate; the kind draws nothing
+    at random (``seed`` is unused)."""
 
     kind = "schedule"
+    config_class = ScheduleConfig
 
-    def __init__(self, config: ScheduleConfig, num_envs: int, value_key: str = "slope_deg",
-                 seed: int = 0) -> None:
-        super().__init__(num_envs, value_key)
-        self.config = config
-        self._levels = copy.deepcopy(list(config.levels))
-        if config.interpolate:  # values in between the listed ones: the per-level statistics use 10 bins
-            listed = [level_value(level, value_key) for level in self._levels]
+    def _setup(self, seed: int) -> None:
+        self._levels = copy.deepcopy(list(self.config.levels))
+        if self.config.interpolate:  # values in between the listed ones: the per-level statistics use 10 bins
+            listed = [level_value(level, self.value_key) for level in self._levels]
             self.value_bin = (max(listed) - min(listed)) / 10
         self.env_step = 0
         self._level = self._level_at(0)

@@ -15,7 +15,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from curricula.base import EpisodeRecord, level_names, level_value
+from curricula.base import VALUE_KEY, EpisodeRecord, level_names, level_value
 
 __all__ = ["LevelStats"]
 
@@ -31,7 +31,7 @@ class LevelStats:
             names of their own. Empty for a continuous curriculum (every level by its binned value).
     """
 
-    def __init__(self, value_key: str = "slope_deg", window: int = 100, bin_width: float = 0.0,
+    def __init__(self, value_key: str = VALUE_KEY, window: int = 100, bin_width: float = 0.0,
                  levels: Sequence[dict[str, Any]] = ()) -> None:
         if isinstance(window, bool) or not isinstance(window, int) or window < 1:
             raise ValueError(f"window: {window!r} is outside [1, inf)")

@@ -35,24 +35,18 @@ from curricula.episodes import check_update, generator_from_state, new_generator
 
 
 class TerrainLevelsCurriculum(Curriculum):
-    """A level index per env; see the module docstring for the rules.
-
-    Args:
-        config: the levels and the promotion / demotion progress.
-        num_envs: the run's number of envs.
-        value_key: the level option :meth:`values` reads.
-        seed: seeds the generator of the wrap-around (rule 4); its state is in :meth:`state_dict`.
-    """
+    """A level index per env; see the module docstring for the rules. The config holds the levels and the
+    promotion / demotion progress; ``seed`` seeds the generator of the wrap-around (rule 4) and the
+    replays (rule 5), whose state is in :meth:`state_dict`."""
 
     kind = "terrain_levels"
+    config_class = TerrainLevelsConfig
     per_env_keys = ("indices", "replay")
 
-    def __init__(self, config: TerrainLevelsConfig, num_envs: int, value_key: str = "slope_deg",
-                 seed: int = 0) -> None:
-        super().__init__(num_envs, value_key)
-        self.config = config
-        self._levels = copy.deepcopy(list(config.levels))
-        self.indices = [i % config.initial_levels for i in range(num_envs)]  # rule 1
+    def _setup(self, seed: int) -> None:
+        num_envs = self.num_envs
+        self._levels = copy.deepcopy(list(self.config.levels))
+        self.indices = [i % self.config.initial_levels for i in range(num_envs)]  # rule 1
         self._rng = new_generator(seed)
         self.promotions = 0
         self.demotions = 0

@@ -24,24 +24,17 @@ from curricula.episodes import check_update, competence
 
 
 class ThresholdCurriculum(Curriculum):
-    """One current level index for every env; see the module docstring for the rules.
-
-    Args:
-        config: the levels, the statistic, the window and the thresholds.
-        num_envs: the run's number of envs (all get the same level).
-        value_key: the level option :meth:`values` reads.
-        seed: unused (the kind draws nothing at random).
-    """
+    """One current level index for every env (all get the same level); see the module docstring for the
+    rules. The config holds the levels, the statistic, the window and the thresholds; the kind draws
+    nothing at random (``seed`` is unused)."""
 
     kind = "threshold"
+    config_class = ThresholdConfig
 
-    def __init__(self, config: ThresholdConfig, num_envs: int, value_key: str = "slope_deg",
-                 seed: int = 0) -> None:
-        super().__init__(num_envs, value_key)
-        self.config = config
-        self._levels = copy.deepcopy(list(config.levels))
+    def _setup(self, seed: int) -> None:
+        self._levels = copy.deepcopy(list(self.config.levels))
         self.index = 0
-        self._window: deque[float] = deque(maxlen=config.window)
+        self._window: deque[float] = deque(maxlen=self.config.window)
         self.promotions = 0
         self.demotions = 0
 

@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 from algos.checks import check_choice, check_range
 from algos.config import ExplorationConfig
 from cluster.config import registry
+from curricula.base import VALUE_KEY
 from curricula.config import (
     FixedConfig,
     LearningProgressConfig,
@@ -234,7 +235,11 @@ class CurriculumConfig:
     """Difficulty schedule: which curriculum the driver builds (curricula/), and one sub-section of
     parameters per kind (only ``kind``'s is used). A level is an env reset-options dict such as
     ``{slope_deg: 18.0}``; every level a curriculum can hand out is checked against the env before any
-    actor starts."""
+    actor starts.
+
+    The kinds are those registered in ``curricula.factory.KINDS``; each has one typed field here, named
+    after it, of its ``config_class`` (so that the reference documents it and the loader builds it).
+    tests/cluster/test_config.py fails while the fields and the registered kinds differ."""
 
     RENAMED_KEYS: ClassVar[dict[str, str]] = {"options": "fixed.level", "params": "<kind> (one sub-section "
                                               "per kind, e.g. curriculum.threshold.window)"}
@@ -244,7 +249,7 @@ class CurriculumConfig:
     levels when a statistic reaches a threshold), ``terrain_levels`` (a level per env, promoted and
     demoted by its own episodes), ``schedule`` (levels by env step) or ``learning_progress`` (continuous
     levels where the learning progress is high, ALP-GMM)."""
-    value_key: str = "slope_deg"
+    value_key: str = VALUE_KEY
     """The level option that ``curriculum/level_*`` curves, the per-level statistics and the progress bar
     show (a level without it counts as 0)."""
     fixed: FixedConfig = field(default_factory=FixedConfig)

@@ -206,6 +206,27 @@ def test_every_config_field_is_documented_where_it_is_declared():
     assert NetConfig in seen and len(seen) >= 15
 
 
+def test_curriculum_section_has_one_field_per_registered_kind():
+    """A curriculum kind is registered once, in curricula.factory; its typed sub-section of
+    CurriculumConfig is the one other place it is named. This fails while the two differ: a kind without a
+    field (or a field of another class), or a field of no registered kind."""
+    import typing
+
+    from cluster.config.reference import field_docs
+    from cluster.config.sections import CurriculumConfig
+    from curricula.factory import KINDS
+
+    hints = typing.get_type_hints(CurriculumConfig)
+    sub_sections = {f.name: hints[f.name] for f in dataclasses.fields(CurriculumConfig)
+                    if dataclasses.is_dataclass(hints[f.name])}
+    assert list(sub_sections.items()) == [(kind, cls.config_class) for kind, cls in KINDS.items()]
+    kind_doc = field_docs(CurriculumConfig)["kind"][2]
+    for kind, cls in KINDS.items():
+        assert f"``{kind}``" in kind_doc, f"curriculum.kind's docstring does not name {kind!r}"
+        section = CurriculumConfig(kind=kind)
+        assert isinstance(section.params, cls.config_class) and section.params == cls.config_class()
+
+
 # ------------------------------------------------------------------------------------------------
 # overrides
 # ------------------------------------------------------------------------------------------------

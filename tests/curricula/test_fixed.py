@@ -1,6 +1,7 @@
 """FixedLevel, the Curriculum base and the kind factory (pure Python, milliseconds)."""
 
 import copy
+import dataclasses
 
 import pytest
 
@@ -12,7 +13,7 @@ from curricula.config import (
     TerrainLevelsConfig,
     ThresholdConfig,
 )
-from curricula.factory import KINDS, make_curriculum
+from curricula.factory import KINDS, SCHEDULERS, make_curriculum
 from curricula.fixed import FixedLevel
 from tests.curricula.records import episode, is_plain
 
@@ -90,6 +91,9 @@ def test_base_class_is_abstract_and_levels_come_for_free():
     class Alternating(Curriculum):
         """A two-level test curriculum: even envs flat, odd envs sloped."""
 
+        def _setup(self, seed):
+            pass
+
         def update(self, episodes, env_step):
             pass
 
@@ -105,7 +109,7 @@ def test_base_class_is_abstract_and_levels_come_for_free():
         def load_state_dict(self, state):
             pass
 
-    cur = Alternating(3)
+    cur = Alternating(None, 3)  # no config_class: any config
     assert cur.levels() == [{"slope_deg": 0.0}, {"slope_deg": 18.0}, {"slope_deg": 0.0}]
     assert cur.values() == [0.0, 18.0, 0.0] and cur.eval_levels() == cur.all_levels()
     assert cur.metrics() == {}
@@ -119,7 +123,7 @@ CONFIGS = {"fixed": FixedConfig(level={"slope_deg": 9.0}), "threshold": Threshol
 @pytest.mark.parametrize("kind", sorted(CONFIGS))
 def test_factory_builds_every_kind(kind):
     cur = make_curriculum(kind, CONFIGS[kind], 4, value_key="slope_deg", seed=1)
-    assert isinstance(cur, KINDS[kind][1]) and cur.kind == kind
+    assert type(cur) is KINDS[kind] and cur.kind == kind and isinstance(CONFIGS[kind], cur.config_class)
     assert len(cur.levels()) == 4 and all(isinstance(level, dict) for level in cur.all_levels())
     assert is_plain(cur.state_dict()) and all(isinstance(v, float) for v in cur.metrics().values())
 
@@ -130,6 +134,17 @@ def test_factory_rejects_unknown_kinds_and_configs_of_another_kind():
         make_curriculum("nope", FixedConfig(), 1)
     with pytest.raises(ValueError, match="threshold: .* is not a ThresholdConfig"):
         make_curriculum("threshold", FixedConfig(), 1)
+
+
+def test_every_scheduler_is_registered_once_by_its_own_kind_and_config_class():
+    """KINDS is built from the classes: a kind named twice, or a class that names no kind or config class of
+    its own, would shadow another."""
+    assert len(KINDS) == len(SCHEDULERS) and "base" not in KINDS
+    configs = [cls.config_class for cls in SCHEDULERS]
+    assert len(set(configs)) == len(configs) and object not in configs
+    assert all(dataclasses.is_dataclass(c) for c in configs)
+    with pytest.raises(ValueError, match="fixed: .* is not a FixedConfig"):
+        FixedLevel(ThresholdConfig(), 2)  # the class's own constructor refuses it too
 
 
 def test_a_level_for_every_env_resumes_with_another_env_count():
