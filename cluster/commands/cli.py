@@ -10,7 +10,8 @@ Subcommands::
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
     climb report RUN_OR_SWEEP [--out DIR] [--episodes N] [--slopes ...] [--variants SEEDS] [--no-policy]
     climb sweep CONFIG [--seeds S ...] [--grid KEY=V1,V2 ...] [--set KEY=VALUE ...] [--name NAME]
-                [--address ADDR] [--max-concurrent N] [--scheduler none|asha] [--metric M] [--resume SWEEP]
+                [--address ADDR] [--max-concurrent N] [--scheduler none|asha|pbt] [--metric M]
+                [--mutate KEY=V1,V2 ...] [--perturb-steps N] [--resume SWEEP]
     climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
     climb --version
@@ -240,9 +241,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"climb: sweep folder {sweep_dir}: {len(trials)} trials ({', '.join(t.name for t in trials)})",
               flush=True)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
+    try:
+        mutations = sw.parse_grid(args.mutate, flag="--mutate")
+    except ValueError as err:
+        raise _UsageError(str(err)) from None
     rows = sw.run_sweep(sweep_dir, configs, trials, address=address, resume=args.resume is not None,
                         max_concurrent=args.max_concurrent, scheduler=args.scheduler, metric=args.metric,
-                        grace_steps=args.grace_steps, max_failures=args.max_failures)
+                        grace_steps=args.grace_steps, max_failures=args.max_failures, mutations=mutations,
+                        perturb_steps=args.perturb_steps)
     for row in rows:
         extra = f"  ({row['error']})" if row["error"] else ""
         print(f"sweep: {row['name']:<24} {row['status']:<8} env_steps={row['env_steps']:.0f} "
@@ -252,7 +258,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
           f"{sweep_dir}")
     if all(row["status"] == "finished" for row in rows):
         return 0
-    if args.scheduler == "asha" and all(row["status"] in ("finished", "unfinished") for row in rows):
+    if args.scheduler in ("asha", "pbt") and all(row["status"] in ("finished", "unfinished") for row in rows):
         return 0  # the scheduler stopped the trials it did not finish
     print(f"climb: continue with: climb sweep --resume {sweep_dir}", file=sys.stderr)
     return 1
@@ -403,14 +409,20 @@ def _add_sweep_parser(sub) -> None:
                    help="Ray cluster to join ('auto' or HOST:PORT; default: RAY_ADDRESS, else embedded Ray)")
     p.add_argument("--max-concurrent", type=int, default=0,
                    help="at most this many trials at once (default 0: as many as the cluster holds)")
-    p.add_argument("--scheduler", default="none", choices=["none", "asha"],
-                   help="asha: stop trials that trail the others at the same env step (default none)")
+    p.add_argument("--scheduler", default="none", choices=["none", "asha", "pbt"],
+                   help="asha: stop trials that trail the others at the same env step; pbt: population-based "
+                        "training, the trailing trials copy a leading one's state and go on with its "
+                        "settings mutated (--mutate) (default none)")
     p.add_argument("--metric", default="level_mean",
                    choices=["level_mean", "episode_return", "eval_return", "eval_max_level_climbed"],
                    help="what the scheduler maximises (default level_mean)")
     p.add_argument("--grace-steps", type=int, default=0,
                    help="asha: env steps every trial gets before it can be stopped (default: a tenth of "
-                        "the total)")
+                        "the total); pbt: before its first perturbation (default 0)")
+    p.add_argument("--mutate", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="pbt: a config field and the values it may take (repeatable)")
+    p.add_argument("--perturb-steps", type=int, default=0,
+                   help="pbt: env steps between perturbations (default: a tenth of the total)")
     p.add_argument("--max-failures", type=int, default=2,
                    help="retries of a failed trial, each from its newest checkpoint (default 2)")
     p.add_argument("--resume", default=None, metavar="SWEEP",

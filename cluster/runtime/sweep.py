@@ -22,7 +22,15 @@ lost: ``checkpoint.every`` sets how much), one that had finished is not run agai
 
 Schedulers: ``asha`` (Tune's ``ASHAScheduler`` on ``env_steps``) stops the trials whose ``metric`` trails the
 others' at the same step, after ``grace_steps``; without one every trial runs to its ``train.total_steps``.
-What each trial reports after every iteration: :meth:`cluster.runtime.run.Run.progress_metrics`.
+``pbt`` (Tune's ``PopulationBasedTraining`` on ``env_steps``): every ``perturb_steps`` env steps the trials
+in the bottom quarter by ``metric`` copy the whole state of one in the top quarter (its newest checkpoint:
+weights, optimizer, normalizer, curriculum levels) and go on with its settings, mutated: each ``--mutate KEY``
+resampled from its values or moved to a neighbouring one. A trial reports its checkpoints to Tune as it
+writes them (``checkpoint.every`` sets how fresh a copied state is); a trial that copies another continues in
+its own run folder from the copied checkpoint (its newer checkpoints are set aside, the copy is kept as
+``pbt/from-<trial>-<file>``, and its ``config.yaml`` gets the mutated settings; TensorBoard draws its curve
+on from the copied step). What each trial reports after every iteration:
+:meth:`cluster.runtime.run.Run.progress_metrics`.
 """
 
 from __future__ import annotations
@@ -32,6 +40,8 @@ import itertools
 import json
 import math
 import os
+import shutil
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,21 +49,23 @@ from typing import Any
 import ray
 from ray import tune
 from ray.tune.logger import CSVLoggerCallback, JsonLoggerCallback
-from ray.tune.schedulers import ASHAScheduler
+from ray.tune.schedulers import ASHAScheduler, PopulationBasedTraining
 
-from cluster.config.loader import config_from_dict, config_to_dict, load_config
+from cluster.config.loader import apply_overrides, config_from_dict, config_to_dict, load_config
 from cluster.config.sections import ExperimentConfig
 from cluster.outputs.checkpoint import latest_checkpoint
 from cluster.outputs.run_folder import write_run_config
 from cluster.runtime.backend import PlacementGroupBackend
 from cluster.runtime.driver import init_ray, train
 
-__all__ = ["SCHEDULERS", "TUNE_STATE", "Trial", "parse_grid", "plan_trials", "run_sweep", "sweep_configs",
-           "train_trial", "trial_bundles"]
+__all__ = ["PBT_DIR", "SCHEDULERS", "TUNE_STATE", "Trial", "parse_grid", "plan_trials", "run_sweep",
+           "sweep_configs", "train_trial", "trial_bundles"]
 
 #: the sub-folder of a sweep that holds Ray Tune's experiment state
 TUNE_STATE = "tune-state"
-SCHEDULERS = ("none", "asha")
+SCHEDULERS = ("none", "asha", "pbt")
+#: where a trial keeps the checkpoints PBT handed it from other trials
+PBT_DIR = "pbt"
 #: what every trial reports (``Run.progress_metrics``); ``metric`` names one of them
 METRICS = ("level_mean", "episode_return", "eval_return", "eval_max_level_climbed")
 
@@ -68,20 +80,21 @@ class Trial:
 # -- the plan ----------------------------------------------------------------------------------------
 
 
-def parse_grid(items: Iterable[str]) -> dict[str, list[str]]:
+def parse_grid(items: Iterable[str], flag: str = "--grid") -> dict[str, list[str]]:
     """``["algo.clip_range=0.1,0.2"]`` -> ``{"algo.clip_range": ["0.1", "0.2"]}``; values stay YAML text
-    (as with ``--set``), split at commas outside brackets (``KEY=[64,64],[256,256]`` is two values)."""
+    (as with ``--set``), split at commas outside brackets (``KEY=[64,64],[256,256]`` is two values).
+    ``flag`` is the option the errors name (``--grid``, ``--mutate``)."""
     grid: dict[str, list[str]] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         key = key.strip()
         values = _split_values(raw)
         if not sep or not key or not values or any(not v for v in values):
-            raise ValueError(f"--grid {item!r}: expected KEY=V1,V2,..., e.g. --grid algo.clip_range=0.1,0.2")
+            raise ValueError(f"{flag} {item!r}: expected KEY=V1,V2,..., e.g. {flag} algo.clip_range=0.1,0.2")
         if key in grid:
-            raise ValueError(f"--grid {key}: given twice; list all its values in one --grid")
+            raise ValueError(f"{flag} {key}: given twice; list all its values in one {flag}")
         if key == "train.seed":
-            raise ValueError("--grid train.seed: use --seeds for the seeds")
+            raise ValueError(f"{flag} train.seed: use --seeds for the seeds")
         grid[key] = values
     return grid
 
@@ -154,18 +167,60 @@ def trial_bundles(cfg: ExperimentConfig) -> tuple[list[dict[str, float]], str]:
 
 def train_trial(config: dict[str, Any], specs: dict[str, dict[str, Any]]) -> None:
     """Ray Tune's function trainable: one run of the sweep, reporting ``Run.progress_metrics`` after every
-    iteration. ``config["trial"]`` is the trial's name, ``specs[name]`` its resolved config (a dict) and run
-    folder; the run continues from its newest checkpoint when the folder has one (a restored sweep, a
-    retried trial)."""
-    trial = specs[config["trial"]]
-    cfg = config_from_dict(trial["config"])
+    iteration. The trial is the one Tune names (``config["trial"]`` at its start; PBT hands a trial another's
+    config), ``specs[name]`` its resolved config (a dict) and run folder; the other keys of ``config`` are
+    ``--set`` overrides on it (PBT's mutations). The run continues from the checkpoint Tune hands over (PBT:
+    another trial's) or else from its folder's newest (a restored sweep, a retried trial)."""
+    trial = specs[_current_trial(config)]
+    overrides = [f"{k}={v}" for k, v in config.items() if k != "trial"]
+    cfg = config_from_dict(apply_overrides(trial["config"], overrides))
     run_dir = Path(trial["run_dir"])
-    resume = latest_checkpoint(run_dir) if run_dir.is_dir() else None
+    resume = _handed_checkpoint(run_dir) or (latest_checkpoint(run_dir) if run_dir.is_dir() else None)
     write_run_config(run_dir, cfg, f"sweep trial {trial['name']}")
     bundles, _ = trial_bundles(cfg)
     backend = PlacementGroupBackend(ray.util.get_current_placement_group(), bundles)
+    with_checkpoints = trial.get("scheduler") == "pbt"
     train(cfg, run_dir, resume=resume, progress=False, backend=backend,
-          on_iteration=lambda run: tune.report(run.progress_metrics()))
+          on_iteration=lambda run: _report(run, with_checkpoints))
+
+
+def _current_trial(config: dict[str, Any]) -> str:
+    context = tune.get_context()
+    name = context.get_trial_name() if context is not None else None
+    return name or config["trial"]
+
+
+def _handed_checkpoint(run_dir: Path) -> Path | None:
+    """The checkpoint file Tune hands this trial (PBT: another trial's newest), copied into ``run_dir/pbt/``
+    unless it is this run folder's own; None when Tune hands none."""
+    handed = tune.get_checkpoint()
+    if handed is None:
+        return None
+    with handed.as_directory() as folder:
+        file = latest_checkpoint(folder)
+        if file is None:
+            return None
+        origin = Path(json.loads((Path(folder) / "origin.json").read_text())["run_dir"])
+        own = run_dir / "checkpoints" / file.name
+        if origin == run_dir and own.is_file():
+            return own
+        kept = run_dir / PBT_DIR / f"from-{origin.name}-{file.name}"
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(file, kept)
+        return kept
+
+
+def _report(run, with_checkpoint: bool) -> None:
+    """``Run.progress_metrics`` to Tune; with the checkpoint the run has just written, when it has (PBT)."""
+    metrics = run.progress_metrics()
+    written = run.last_checkpoint
+    if not with_checkpoint or written is None or run.saved_iteration != run.counters.iteration:
+        tune.report(metrics)
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        shutil.copy2(written, Path(folder) / Path(written).name)
+        (Path(folder) / "origin.json").write_text(json.dumps({"run_dir": str(run.run_dir)}))
+        tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
 
 
 def _trial_name(trial) -> str:
@@ -190,7 +245,8 @@ def _trainable(specs: list[dict[str, Any]]):
 def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials: Sequence[Trial] = (),
               address: str | None = None, resume: bool = False, max_concurrent: int = 0,
               scheduler: str = "none", metric: str = "level_mean", grace_steps: int = 0,
-              max_failures: int = 2, verbose: int = 1) -> list[dict[str, Any]]:
+              max_failures: int = 2, verbose: int = 1, mutations: Mapping[str, Sequence[str]] | None = None,
+              perturb_steps: int = 0) -> list[dict[str, Any]]:
     """Run (or, ``resume``, restore and finish) the sweep's trials on Ray Tune; one result per trial.
 
     Args:
@@ -201,6 +257,8 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
             machine and to the largest trial.
         max_concurrent: at most this many trials at once (0: as many as the cluster holds).
         scheduler, metric, grace_steps: see the module docstring (``metric`` is maximised).
+        mutations, perturb_steps: ``pbt`` only: the config fields PBT mutates and their values (YAML text,
+            as for ``--set``), and how many env steps apart it perturbs (0: a tenth of the total).
         max_failures: retries of a failed trial (each continues from its run folder's checkpoint).
 
     Returns:
@@ -215,7 +273,7 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
             raise ValueError(f"--resume {sweep_dir}: no Ray Tune state ({TUNE_STATE}/) to restore here")
         specs = json.loads((sweep_dir / "sweep.json").read_text())["trials"]
     else:
-        specs = _write_plan(sweep_dir, configs, trials, scheduler, metric)
+        specs = _write_plan(sweep_dir, configs, trials, scheduler, metric, mutations or {})
     started_ray = init_ray(max((config_from_dict(s["config"]) for s in specs), key=_cpus_needed), address)
     try:
         if resume:
@@ -223,7 +281,7 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
                                        resume_errored=True)
         else:
             tuner = _new_tuner(sweep_dir, specs, configs, max_concurrent, scheduler, metric, grace_steps,
-                               max_failures, verbose)
+                               max_failures, verbose, dict(mutations or {}), perturb_steps)
         grid = tuner.fit()
     finally:
         if started_ray:
@@ -236,7 +294,8 @@ def _cpus_needed(cfg: ExperimentConfig) -> float:
     return cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
 
 
-def _write_plan(sweep_dir: Path, configs, trials, scheduler: str, metric: str) -> list[dict[str, Any]]:
+def _write_plan(sweep_dir: Path, configs, trials, scheduler: str, metric: str,
+                mutations: Mapping[str, Sequence[str]]) -> list[dict[str, Any]]:
     """Check the settings and write ``sweep.json`` (atomically); the trials' specs."""
     if scheduler not in SCHEDULERS:
         raise ValueError(f"--scheduler: {scheduler!r} is not one of {', '.join(SCHEDULERS)}")
@@ -244,35 +303,65 @@ def _write_plan(sweep_dir: Path, configs, trials, scheduler: str, metric: str) -
         raise ValueError(f"--metric: {metric!r} is not one of {', '.join(METRICS)}")
     if not trials or len(trials) != len(configs):
         raise ValueError("a sweep needs one config per trial, and at least one trial")
+    if (scheduler == "pbt") != bool(mutations):
+        raise ValueError("--mutate goes with --scheduler pbt, and pbt needs at least one --mutate KEY=V1,V2")
+    if scheduler == "pbt" and len(trials) < 2:
+        raise ValueError("--scheduler pbt: a population needs at least 2 trials (--seeds, --grid)")
+    for key, values in mutations.items():  # every value must make a valid config of every trial
+        for config in configs:
+            for value in values:
+                config_from_dict(config_to_dict(config), [f"{key}={value}"])
     specs = [{"name": t.name, "overrides": list(t.overrides), "run_dir": str(sweep_dir / t.name),
-              "config": config_to_dict(c)} for t, c in zip(trials, configs, strict=True)]
+              "config": config_to_dict(c), "scheduler": scheduler}
+             for t, c in zip(trials, configs, strict=True)]
     sweep_dir.mkdir(parents=True, exist_ok=True)
     tmp = sweep_dir / ".sweep.json.tmp"
-    tmp.write_text(json.dumps({"trials": specs, "scheduler": scheduler, "metric": metric}, indent=1))
+    tmp.write_text(json.dumps({"trials": specs, "scheduler": scheduler, "metric": metric,
+                               "mutations": {k: list(v) for k, v in mutations.items()}}, indent=1))
     os.replace(tmp, sweep_dir / "sweep.json")
     return specs
 
 
 def _new_tuner(sweep_dir: Path, specs, configs, max_concurrent, scheduler, metric, grace_steps,
-               max_failures, verbose):
-
+               max_failures, verbose, mutations: dict[str, Sequence[str]], perturb_steps: int):
     sched = None
+    max_t = min(c.train.total_steps for c in configs)
     if scheduler == "asha":
-
-        max_t = min(c.train.total_steps for c in configs)
         sched = ASHAScheduler(time_attr="env_steps", metric=metric, mode="max", max_t=max_t,
                               grace_period=grace_steps or max(1, max_t // 10), reduction_factor=2)
+    elif scheduler == "pbt":
+        sched = PopulationBasedTraining(time_attr="env_steps", metric=metric, mode="max",
+                                        perturbation_interval=perturb_steps or max(1, max_t // 10),
+                                        burn_in_period=grace_steps,
+                                        hyperparam_mutations={k: list(v) for k, v in mutations.items()})
+    initial = {spec["name"]: {k: _yaml_text(_field(spec["config"], k)) for k in mutations} for spec in specs}
+    space: dict[str, Any] = {"trial": tune.grid_search([spec["name"] for spec in specs])}
+    for key in mutations:  # each trial starts from its own config's value (PBT needs the key there)
+        space[key] = tune.sample_from(lambda s, key=key: initial[s.config["trial"]][key])
     return tune.Tuner(
         _trainable(specs),
-        param_space={"trial": tune.grid_search([spec["name"] for spec in specs])},
+        param_space=space,
         tune_config=tune.TuneConfig(scheduler=sched, max_concurrent_trials=max_concurrent or None,
                                     trial_name_creator=_trial_name, trial_dirname_creator=_trial_name,
                                     reuse_actors=False),
         # Tune's result files beside its state, and no TensorBoard files of its own: the runs write theirs
         run_config=tune.RunConfig(name=TUNE_STATE, storage_path=str(sweep_dir), verbose=verbose,
                                   callbacks=[JsonLoggerCallback(), CSVLoggerCallback()],
+                                  # PBT copies from the newest; a few more for trials that lag behind
+                                  checkpoint_config=tune.CheckpointConfig(num_to_keep=4),
                                   failure_config=tune.FailureConfig(max_failures=max_failures)),
     )
+
+
+def _field(data: Mapping[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        data = data[part]
+    return data
+
+
+def _yaml_text(value: Any) -> str:
+    """A config value as ``--set`` text (what PBT's mutation values are)."""
+    return json.dumps(value) if isinstance(value, (list, dict, str)) else str(value)
 
 
 def _result_row(result, trial: dict[str, Any]) -> dict[str, Any]:

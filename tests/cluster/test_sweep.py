@@ -167,3 +167,54 @@ def test_interrupted_sweep_resumes_its_unfinished_trial_from_the_checkpoint(tmp_
     assert state["counters"]["total_steps"] == 8192 and state["counters"]["resumes"] >= 1
     steps = env_steps_logged(first)
     assert steps == list(range(256, 8192 + 1, 256))  # continued from the checkpoint, nothing drawn twice
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutated_settings(tmp_path, capsys):
+    """Two trials at once (a Ray with 4 logical CPUs), PBT every 512 env steps on the episode return: the
+    trailing one copies the leading one's newest checkpoint into its own folder (``pbt/``), goes on from
+    there with the mutated settings in its config.yaml, and both end at the total."""
+    import ray
+
+    cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 2048, "steps_per_iteration": 256}})
+    ray.init(num_cpus=4, include_dashboard=False)
+    try:
+        code = main(["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path), "--name", "sw",
+                     "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps", "512",
+                     "--mutate", "algo.ent_coef=0.0,0.01,0.02"])
+    finally:
+        ray.shutdown()
+    out = capsys.readouterr().out
+    assert code == 0, out[-3000:]
+    sweep = tmp_path / "sw"
+    assert json.loads((sweep / "sweep.json").read_text())["mutations"] == {"algo.ent_coef": ["0.0", "0.01",
+                                                                                             "0.02"]}
+    runs = [sweep / "seed=0", sweep / "seed=1"]
+    copied = [p for run in runs for p in sorted((run / "pbt").glob("from-*-ckpt_*.pt"))]
+    assert copied, "no trial copied another's checkpoint"
+    for path in copied:
+        trial, donor = path.parents[1].name, path.name.split("-ckpt_")[0].removeprefix("from-")
+        assert donor in ("seed=0", "seed=1") and donor != trial
+    for run in runs:
+        state = load_checkpoint(run)
+        assert state["counters"]["total_steps"] == 2048
+        ent = yaml.safe_load((run / "config.yaml").read_text())["algo"]["ent_coef"]
+        assert ent in (0.0, 0.01, 0.02)
+    exploited = copied[0].parents[1]
+    assert state is not None and load_checkpoint(exploited)["counters"]["resumes"] >= 1
+    assert f"sweep: {exploited.name}" in out and "finished" in out
+
+
+def test_pbt_settings_are_checked_before_any_trial(tmp_path, capsys):
+    cfg = write_config(tmp_path, TINY_PPO)
+    base = ["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path)]
+    assert main([*base, "--name", "a", "--scheduler", "pbt"]) == 2
+    assert "pbt needs at least one --mutate" in capsys.readouterr().err
+    assert main([*base, "--name", "b", "--mutate", "algo.ent_coef=0.0,0.01"]) == 2
+    assert "--mutate goes with --scheduler pbt" in capsys.readouterr().err
+    assert main([*base, "--name", "c", "--scheduler", "pbt", "--mutate", "algo.ent_coef=0.0,-1"]) == 2
+    assert "ent_coef" in capsys.readouterr().err
+    assert main([*base, "--name", "d", "--scheduler", "pbt", "--mutate", "algo.ent_coef"]) == 2
+    assert "--mutate 'algo.ent_coef': expected KEY=V1,V2" in capsys.readouterr().err
+    assert not any(tmp_path.glob("*/sweep.json"))
