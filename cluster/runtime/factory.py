@@ -13,6 +13,7 @@ during training (weights, levels, exploration state) may live in them.
 from __future__ import annotations
 
 import difflib
+import json
 import warnings
 from dataclasses import dataclass, field
 from typing import Any
@@ -87,15 +88,25 @@ def make_env(env_cfg: EnvConfig, **extra: Any) -> gymnasium.Env:
 
 
 def env_spaces(env_id: str, env_kwargs: dict[str, Any]) -> tuple[int, int, np.ndarray, np.ndarray]:
-    """``(obs_dim, act_dim, action_low, action_high)`` of an env, read from one throw-away instance."""
-    env = EnvFactory(env_id, dict(env_kwargs))()
-    try:
-        obs_dim = int(np.prod(env.observation_space.shape))
-        low = np.asarray(env.action_space.low, dtype=np.float64).reshape(-1)
-        high = np.asarray(env.action_space.high, dtype=np.float64).reshape(-1)
-    finally:
-        env.close()
-    return obs_dim, int(low.shape[0]), low, high
+    """``(obs_dim, act_dim, action_low, action_high)`` of an env, read from one throw-away instance: once
+    per process for each env id and kwargs (the CLI's check, ``prepare``, a transfer and an evaluation ask
+    for the same spaces; building a climb env compiles its MuJoCo model)."""
+    key = (env_id, json.dumps(env_kwargs, sort_keys=True, default=repr))
+    if key not in _SPACES:
+        env = EnvFactory(env_id, dict(env_kwargs))()
+        try:
+            obs_dim = int(np.prod(env.observation_space.shape))
+            low = np.asarray(env.action_space.low, dtype=np.float64).reshape(-1)
+            high = np.asarray(env.action_space.high, dtype=np.float64).reshape(-1)
+        finally:
+            env.close()
+        _SPACES[key] = (obs_dim, int(low.shape[0]), low, high)
+    obs_dim, act_dim, low, high = _SPACES[key]
+    return obs_dim, act_dim, low.copy(), high.copy()
+
+
+#: env_spaces' answers in this process, by env id and kwargs
+_SPACES: dict[tuple[str, str], tuple[int, int, np.ndarray, np.ndarray]] = {}
 
 
 def make_run_curriculum(cfg: ExperimentConfig) -> Curriculum:

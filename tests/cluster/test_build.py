@@ -45,6 +45,21 @@ def test_an_exploration_that_does_not_fit_the_action_space_is_a_config_error():
         build.check_spaces(cfg, build.env_spaces("Pendulum-v1", {}))
 
 
+def test_env_spaces_build_one_env_per_process_and_kwargs(monkeypatch):
+    """The CLI's check, prepare and a transfer ask for the same spaces: one MuJoCo compile, not three."""
+    built = []
+    monkeypatch.setattr(build, "_SPACES", {})  # what earlier tests of this process asked for
+    real = build.EnvFactory.__call__
+    monkeypatch.setattr(build.EnvFactory, "__call__", lambda self: built.append(self.env_id) or real(self))
+    kwargs = {"course": "grooved-18", "stall_steps": 90}
+    first = build.env_spaces("climb/AntGroovedSlope-v0", kwargs)
+    first[2][:] = 99.0  # the caller's arrays are its own
+    again = build.env_spaces("climb/AntGroovedSlope-v0", dict(reversed(kwargs.items())))
+    assert built == ["climb/AntGroovedSlope-v0"] and again[:2] == first[:2] and again[2].max() < 99
+    build.env_spaces("climb/AntGroovedSlope-v0", {**kwargs, "stall_steps": 91})  # other kwargs: built anew
+    assert len(built) == 2
+
+
 def test_learner_spec_is_filled_from_the_config_with_overrides():
     cfg = config_from_dict(TINY_TRPO)
     spaces = build.env_spaces("Hopper-v5", {})
