@@ -17,9 +17,10 @@ config + env check          ``cli.main`` entered -> ``cluster.runtime.driver.tra
                             ``check_env``: one env built and reset at every curriculum level)
 ray.init                    the embedded Ray started (``ray.init`` returned)
 prepare                     ``cluster.runtime.prepare.prepare`` (env spaces, actor specs)
-actors                      ``Run._start_actors``: the learner and every rollout worker up (process,
-                            imports, algorithm, envs); see the per-actor lines below
-run setup                   the rest of ``Run.__init__`` (TensorBoard writer, ...)
+actors                      ``cluster.runtime.startup.start_actors`` (``Run._start_actors`` in older
+                            checkouts): the learner and every rollout worker up (process, imports,
+                            algorithm, envs); see the per-actor lines below
+run setup                   the rest of ``Run.__init__`` (a resume's restore, TensorBoard writer, ...)
 first weights -> step       the loop's first ``get_weights`` / ``set_weights`` -> the first env step
 ==========================  ==========================================================================
 
@@ -76,6 +77,7 @@ def child(args) -> None:
 
     import cluster.commands.cli as cli
     import cluster.runtime.driver as driver
+    import cluster.runtime.pool as pool_mod
     import cluster.runtime.run as run_mod
     marks["imported"] = time.time()
     assert Path(driver.__file__).resolve().is_relative_to(tree), driver.__file__
@@ -94,10 +96,13 @@ def child(args) -> None:
     around(driver, "train", "train")
     around(ray, "init", "ray_init")
     around(driver, "prepare", "prepare")
-    around(run_mod.Run, "_start_actors", "actors")
+    if hasattr(run_mod.Run, "_start_actors"):  # a baseline from before cluster.runtime.startup
+        around(run_mod.Run, "_start_actors", "actors")
+    else:
+        around(run_mod, "start_actors", "actors")
     around(run_mod.Run, "__init__", "run")
 
-    pool_cls = run_mod.WorkerPool
+    pool_cls = pool_mod.WorkerPool
     real_fetch = pool_cls.fetch_meta
 
     def fetch_meta(self, i, meta_ref, *a, **k):
@@ -193,7 +198,7 @@ def phases(res: dict) -> dict[str, float]:
 
 
 def actor_summary(res: dict) -> dict[str, float]:
-    """Seconds after ``_start_actors`` began: the learner's and the last worker's constructor (start, end)."""
+    """Seconds after ``start_actors`` began: the learner's and the last worker's constructor (start, end)."""
     t0 = res["marks"]["actors_in"]
     out: dict[str, float] = {}
     for cls in ("Learner", "RolloutWorker"):

@@ -11,6 +11,7 @@ Writing: the payload goes to a temporary file in the same folder, is flushed and
 ``os.replace``-d onto its final name (atomic on POSIX), and the folder is ``fsync``-ed. A crash or a
 Ctrl-C (KeyboardInterrupt) during the write therefore leaves either the previous checkpoints or the
 complete new one, never half a file; the temporary file is removed. Only the newest ``keep`` are kept.
+When a run writes one (every N iterations, every M minutes) is :class:`CheckpointSchedule`'s to say.
 
 Reading: ``torch.load(weights_only=True)`` only, so loading a checkpoint never runs arbitrary pickled
 code. The state may therefore only hold dict, list, tuple, str, int, float, bool, None, bytes and
@@ -31,6 +32,7 @@ import json
 import os
 import re
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -44,6 +46,7 @@ __all__ = [
     "FORMAT_MARKER",
     "FORMAT_VERSION",
     "CheckpointError",
+    "CheckpointSchedule",
     "checkpoint_info",
     "checkpoint_path",
     "latest_checkpoint",
@@ -279,6 +282,33 @@ def _json_safe(value: Any) -> Any:
     if isinstance(value, bytes):
         return f"<{len(value)} bytes>"
     return value if isinstance(value, _PLAIN) else repr(value)
+
+
+class CheckpointSchedule:
+    """When a run writes its next checkpoint, and the writing.
+
+    A checkpoint is due at the end of every ``every``-th iteration (0: never by count), and at the end of the
+    first iteration that ends ``every_minutes`` of wall time after the last one was written, or after the
+    schedule was made (0: never by time). :meth:`save` writes one (:func:`save_checkpoint`, keeping the newest
+    ``keep``) and starts the minutes again.
+    """
+
+    def __init__(self, run_dir: str | Path, every: int, every_minutes: float, keep: int) -> None:
+        self.run_dir, self.every, self.every_minutes, self.keep = Path(run_dir), every, every_minutes, keep
+        #: ``time.monotonic()`` of the last write (or of the schedule's start)
+        self.saved_at = time.monotonic()
+
+    def due(self, iteration: int) -> bool:
+        """Whether the iteration that has just ended (``iteration``, counted from 1) writes a checkpoint."""
+        minutes = self.every_minutes
+        overdue = bool(minutes) and time.monotonic() - self.saved_at >= 60.0 * minutes
+        return overdue or (bool(self.every) and iteration % self.every == 0)
+
+    def save(self, iteration: int, state: Mapping[str, Any]) -> Path:
+        """Write ``state`` as checkpoint ``iteration``; its path."""
+        path = save_checkpoint(self.run_dir, iteration, state, keep=self.keep)
+        self.saved_at = time.monotonic()
+        return path
 
 
 # ------------------------------------------------------------------------------------------------

@@ -3,8 +3,8 @@
 ``train`` connects to Ray (or starts an embedded single-node Ray: local single-node mode), prepares
 the run with no actor started (``cluster.runtime.prepare.prepare``: resumed checkpoint, env spaces, transfer
 source, actor specs), starts one ``Learner`` and ``workers.num_workers`` ``RolloutWorker`` actors
-(``cluster.runtime.run.Run``) and steps the algorithm's driver loop (``cluster.config.registry`` names it;
-``cluster.runtime.loops`` describes both) until ``train.total_steps``.
+(``cluster.runtime.run.Run``, through ``cluster.runtime.startup``) and steps the algorithm's driver loop
+(``cluster.config.registry`` names it; ``cluster.runtime.loops`` describes both) until ``train.total_steps``.
 
 Faults: worker actors are created with ``max_restarts=workers.max_restarts`` and
 ``max_task_retries=0`` (a silent retry would run on the fresh actor before it has weights); the pool
@@ -14,7 +14,7 @@ that resumes from it. Ctrl-C (and SIGTERM, which ``ray job stop`` sends) writes 
 normally; losing more workers than allowed writes one and raises :class:`WorkersLostError`, and an env
 that refuses a curriculum level writes one and raises ``LevelRejectedError`` (exit code 2 in the CLI).
 
-Several nodes (``cluster.runtime.run``): the workers are spread over the nodes, the learner goes where its
+Several nodes (``cluster.runtime.startup``): the workers are spread over the nodes, the learner goes where its
 resources are (a CPU learner: the driver's node), and ``workers.json`` names the node of every actor. A
 lost worker node is a worker fault like any other (its workers come back on the nodes that have room, or
 the run goes on without them until they do); a lost learner node is a learner death. What Ray prints about
@@ -74,10 +74,10 @@ def run_loop(run: Run, on_iteration: Callable[[Run], None] | None = None) -> boo
         loop.finish()
     except KeyboardInterrupt:
         interrupted = True
-        run.end_progress()  # the message on a line of its own, not after the bar
+        run.logger.end_progress()  # the message on a line of its own, not after the bar
         log.warning("interrupted: writing a checkpoint before exiting")
     except (WorkersLostError, LevelRejectedError):
-        run.end_progress()
+        run.logger.end_progress()
         try:
             run.checkpoint()
         except Exception as err:  # noqa: BLE001 - e.g. the learner went with the lost node

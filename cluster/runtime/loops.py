@@ -1,8 +1,8 @@
 """The two driver loops, each a class whose ``step()`` does one unit of work (a test can drive it).
 
-Both work on a run (``cluster.runtime.run.Run``: the learner and worker pool, counters, curriculum, logging)
-and reach the actors only through it, so with ``cluster.runtime.backend.InlineBackend`` they run without Ray.
-Which loop an algorithm uses is said in ``cluster.config.registry``.
+Both work on a run (``cluster.runtime.run.Run``: the learner and worker pool, counters, curriculum, logger,
+checkpoints) and reach the actors only through it, so with ``cluster.runtime.backend.InlineBackend`` they run
+without Ray. Which loop an algorithm uses is said in ``cluster.config.registry``.
 
 :class:`SyncLoop`, for on-policy algorithms (every sample must come from the current weights); one
 ``step()`` is one iteration::

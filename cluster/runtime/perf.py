@@ -130,8 +130,8 @@ _HOST_TAGS = (("load1", tags.HOST_LOAD), ("busy", tags.HOST_BUSY), ("steal", tag
 
 @dataclass
 class PerfRecorder:
-    """The driver's per-iteration ``perf/`` scalars beyond steps/s: one per run
-    (:class:`cluster.runtime.run.Run`)."""
+    """The driver's per-iteration ``perf/`` scalars beyond steps/s: one per run (its logger,
+    :class:`cluster.runtime.run_logger.RunLogger`)."""
 
     host: HostSampler = field(default_factory=HostSampler)
     cpu: CpuShares = field(default_factory=CpuShares)

@@ -2,13 +2,14 @@
 
 :func:`prepare` reads what a run needs and checks it, with no actor started: the resumed checkpoint
 (if any) and its counters, the env's spaces (and whether the exploration suits them), the transfer
-source, the actor specs. ``cluster.runtime.run.Run`` then starts the actors from it.
+source, the actor specs. ``cluster.runtime.run.Run`` then starts the actors from it
+(``cluster.runtime.startup``).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from algos.transfer import is_residual_state
 from cluster.config import registry
 from cluster.config.sections import ExperimentConfig
 from cluster.outputs.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, set_aside_newer
+from cluster.runtime.counters import Counters
 from cluster.runtime.factory import (
     LearnerSpec,
     WorkerSpec,
@@ -27,39 +29,9 @@ from cluster.runtime.factory import (
 )
 from cluster.runtime.transfer import TransferSource, prepare_transfer
 
-__all__ = ["Counters", "RunSetup", "check_resumable", "prepare"]
+__all__ = ["RunSetup", "check_resumable", "prepare"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Counters:
-    """Everything the driver counts; checkpointed and continued on resume."""
-
-    iteration: int = 0
-    total_steps: int = 0
-    episodes: int = 0
-    updates: int = 0
-    worker_restarts: int = 0
-    unstable_resets: int = 0
-    resumes: int = 0
-    wall_time: float = 0.0
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Counters:
-        known = {k: d[k] for k in asdict(cls()) if k in d}
-        c = cls(**known)
-        c.wall_time = float(c.wall_time)
-        for k in asdict(c):
-            if k != "wall_time":
-                setattr(c, k, int(getattr(c, k)))
-        return c
-
-
-# -- setup -------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)

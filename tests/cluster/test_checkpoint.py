@@ -14,6 +14,7 @@ import torch
 from cluster.outputs import checkpoint as ckpt
 from cluster.outputs.checkpoint import (
     CheckpointError,
+    CheckpointSchedule,
     checkpoint_info,
     checkpoint_path,
     latest_checkpoint,
@@ -128,6 +129,21 @@ def test_resuming_an_older_checkpoint_sets_the_newer_ones_aside(tmp_path):
     assert [p.name for p in list_checkpoints(tmp_path)] == ["ckpt_000012.pt", "ckpt_000013.pt"]
     assert load_checkpoint(tmp_path)["it"] == 13
     assert load_checkpoint(moved / "ckpt_000030.pt")["it"] == 30  # the abandoned branch still loads
+
+
+def test_the_schedule_says_when_a_checkpoint_is_due_and_writes_it(tmp_path):
+    every = CheckpointSchedule(tmp_path, every=2, every_minutes=0, keep=1)
+    assert [every.due(i) for i in (1, 2, 3, 4)] == [False, True, False, True]
+    every.saved_at -= 3600.0  # every_minutes 0: time does not count
+    assert not every.due(3)
+    timed = CheckpointSchedule(tmp_path, every=0, every_minutes=1.0, keep=1)
+    assert not timed.due(1)
+    timed.saved_at -= 61.0  # as if a minute had passed since the start
+    assert timed.due(1)
+    assert timed.save(1, {"x": 1}) == checkpoint_path(tmp_path, 1)
+    assert not timed.due(2)  # the minute starts again at the write
+    timed.save(2, {"x": 2})
+    assert list_checkpoints(tmp_path) == [checkpoint_path(tmp_path, 2)]  # keep=1
 
 
 def test_saving_the_same_iteration_again_replaces_it(tmp_path):

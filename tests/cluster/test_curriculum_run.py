@@ -86,7 +86,7 @@ def test_an_easy_threshold_moves_every_env_up_and_the_envs_get_the_new_slope(tmp
         assert env_slopes(run) == [9.0] * 4  # (a promotion to 18 after this step applies at the next reset)
         while not loop.done():
             loop.step()
-        run.tb.flush()
+        run.logger.flush()
     finally:
         run.close()
     scalars = read_scalars(tmp_path)
@@ -151,7 +151,7 @@ def test_terrain_levels_replays_reach_the_envs_as_lower_slopes(tmp_path):
             own = [SLOPES[i]["slope_deg"] for i in indices[-1]]  # the levels the envs were sent last time
             lower += sum(slope < mine for slope, mine in zip(env_slopes(run), own, strict=True))
             indices.append(list(run.curriculum.indices))
-        run.tb.flush()
+        run.logger.flush()
     finally:
         run.close()
     assert lower > 0 and run.curriculum.replays > 0

@@ -65,7 +65,7 @@ def test_sync_loop_step_is_one_iteration_of_one_batch_per_worker(tmp_path):
         loop.step()
         assert loop.done() and run.counters.total_steps == 400
         loop.finish()  # the last update's deferred value fit is logged at its step
-        run.tb.flush()
+        run.logger.flush()
         scalars = read_scalars(tmp_path)
         assert [s for s, _ in scalars[tags.loss_tag("value_loss")]] == [200, 400]
         assert [s for s, _ in scalars[tags.ENV_STEPS_PER_SEC]] == [200, 400]
@@ -133,7 +133,7 @@ def test_every_iteration_records_what_explains_its_speed(tmp_path):
             loop.step()
         loop.finish()
         run.poll_background(wait=True)
-        run.tb.flush()
+        run.logger.flush()
         scalars = read_scalars(tmp_path)
         for tag in PERF_EVERY_ITERATION:
             assert [s for s, _ in scalars[tag]] == [200, 400], tag
@@ -159,7 +159,7 @@ def test_the_async_loop_records_cpu_memory_and_host(tmp_path):
         while not loop.done():
             loop.step()
         loop.finish()
-        run.tb.flush()
+        run.logger.flush()
         scalars = read_scalars(tmp_path)
         for tag in (tags.WORKER_CPU_SEC, tags.LEARNER_CPU_SEC, tags.LEARNER_CPU_SHARE, tags.WORKER_RSS_MB,
                     tags.LEARNER_RSS_MB, tags.HOST_BUSY):
@@ -188,7 +188,7 @@ def test_ppo_runs_the_sync_loop_and_starts_from_a_trpo_run(tmp_path):
         while not loop.done():
             loop.step()
         loop.finish()
-        run.tb.flush()
+        run.logger.flush()
         scalars = read_scalars(tmp_path / "ppo")
         assert [s for s, _ in scalars[tags.loss_tag("clip_fraction")]] == [200, 400]
         assert [v for _, v in scalars[tags.loss_tag("gradient_steps")]] == [8.0, 8.0]  # 2 epochs x 4 x 50
@@ -250,7 +250,7 @@ def test_a_checkpoint_is_written_once_checkpoint_every_minutes_have_passed(tmp_p
         loop.step()
         run.after_iteration()
         assert list_checkpoints(tmp_path / "timed") == []  # the first iteration ended within a minute
-        run._saved_at -= 61.0  # as if the iteration had taken a minute longer
+        run.checkpoints.saved_at -= 61.0  # as if the iteration had taken a minute longer
         loop.step()
         run.after_iteration()
         assert [p.name for p in list_checkpoints(tmp_path / "timed")] == ["ckpt_000002.pt"]
@@ -261,7 +261,7 @@ def test_a_checkpoint_is_written_once_checkpoint_every_minutes_have_passed(tmp_p
         run.close()
     off = start({**raw, "checkpoint": {"every": 0, "every_minutes": 0}}, tmp_path / "off")
     try:
-        off._saved_at -= 3600.0
+        off.checkpoints.saved_at -= 3600.0
         SyncLoop(off).step()
         off.after_iteration()
         assert list_checkpoints(tmp_path / "off") == []

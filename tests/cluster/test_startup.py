@@ -1,4 +1,5 @@
-"""Start-up order of a run's actors (``Run._start_actors``) and a worker pool that does not wait at once.
+"""Start-up order of a run's actors (``cluster.runtime.startup.start_actors``) and a worker pool that does
+not wait at once.
 
 On one node the workers are created right after the learner, before the driver waits for anything, so all
 of them build side by side; on several nodes the learner is placed and built first, then the workers (as
@@ -10,6 +11,8 @@ from __future__ import annotations
 
 import json
 import os
+
+import pytest
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -23,6 +26,7 @@ from cluster.runtime.factory import worker_spec  # noqa: E402
 from cluster.runtime.pool import WorkerPool  # noqa: E402
 from cluster.runtime.prepare import prepare  # noqa: E402
 from cluster.runtime.run import Run  # noqa: E402
+from cluster.runtime.startup import start_actors, stop_actors  # noqa: E402
 
 SMALL = {"hidden_sizes": [16]}
 TRPO = {
@@ -92,3 +96,31 @@ def test_a_pool_that_does_not_wait_is_adopted_by_wait_ready_once():
         assert all(s.incarnation for s in pool.slots)
     finally:
         pool.shutdown()
+
+
+def test_start_actors_returns_the_learner_its_info_and_the_pool(tmp_path):
+    backend = RecordingBackend(nodes=1)
+    actors = start_actors(prepare(config_from_dict(TRPO), tmp_path), backend, backend.get)
+    try:
+        assert actors.learner_info["pid"] == os.getpid() and actors.frozen == []
+        assert len(actors.pool) == 2 and all(s.pid == os.getpid() for s in actors.pool.slots)
+        assert json.loads((tmp_path / "workers.json").read_text())["learner"] == actors.learner_info
+    finally:
+        stop_actors(backend, actors.learner, actors.pool)
+
+
+def test_a_start_up_that_fails_stops_the_learner_it_had_started(tmp_path):
+    class FailingWorkers(RecordingBackend):
+        def start_actor(self, cls, *args, **kwargs):
+            if cls.__name__ == "RolloutWorker":
+                raise RuntimeError("no room for a worker")
+            return super().start_actor(cls, *args, **kwargs)
+
+        def kill(self, actor):
+            self.calls.append("kill")
+            super().kill(actor)
+
+    backend = FailingWorkers(nodes=2)
+    with pytest.raises(RuntimeError, match="no room for a worker"):
+        start_actors(prepare(config_from_dict(TRPO), tmp_path), backend, backend.get)
+    assert backend.calls == ["Learner", "get", "kill"]
