@@ -172,16 +172,18 @@ def test_interrupted_sweep_resumes_its_unfinished_trial_from_the_checkpoint(tmp_
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutated_settings(tmp_path, capsys):
-    """Two trials at once (a Ray with 4 logical CPUs), PBT every 512 env steps on the episode return: the
-    trailing one copies the leading one's newest checkpoint into its own folder (``pbt/``), goes on from
-    there with the mutated settings in its config.yaml, and both end at the total."""
+    """Two trials at once (a Ray with 4 logical CPUs), PBT after every iteration (256 env steps) on the
+    episode return: the trailing one copies the leading one's newest checkpoint into its own folder
+    (``pbt/``), goes on from there with the mutated settings in its config.yaml, and both end at the total.
+    (Tune's asynchronous PBT compares a trial with the others' scores at their own last perturbation, so
+    the later of the two at each step decides; seven chances make a round with no copy at all unlikely.)"""
     import ray
 
     cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 2048, "steps_per_iteration": 256}})
     ray.init(num_cpus=4, include_dashboard=False)
     try:
         code = main(["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path), "--name", "sw",
-                     "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps", "512",
+                     "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps", "256",
                      "--mutate", "algo.ent_coef=0.0,0.01,0.02"])
     finally:
         ray.shutdown()
