@@ -116,6 +116,10 @@ class TerrainLevelsConfig:
     """The probability, in [0, 1), that an env whose episodes at its own level were counted in an update
     spends the next iteration at a random lower level: a replay, which moves no env, so that envs that never
     pass the top level still revisit the easy ones (0: never; about p / (1 + p) of the iterations)."""
+    replay_first_fraction: float = 0.0
+    """The share of replays, in [0, 1], that go to the first level rather than to one drawn uniformly below
+    the env's own: with many rungs a uniform replay comes back to the first (the flat) rarely, and a policy
+    busy with steep slopes forgets it (0: uniform; 1: every replay is the first level)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "levels", _levels("levels", self.levels))
@@ -129,6 +133,7 @@ class TerrainLevelsConfig:
         else:
             _fraction("promote_progress", self.promote_progress)
         _fraction("replay_fraction", self.replay_fraction)
+        _fraction("replay_first_fraction", self.replay_first_fraction)
         if self.replay_fraction == 1:
             raise ValueError("replay_fraction: 1 is outside [0, 1) (all episodes replays: no env would move)")
         _fraction("demote_progress", self.demote_progress)

@@ -17,7 +17,9 @@ Parallel Deep Reinforcement Learning", CoRL 2021, arXiv:2109.11978, section 3.2)
    until the next update (a level reaches the envs at their next resets and holds until changed, so a
    replay is all of the env's episodes of the next iteration). Replay episodes move nothing; the env then
    goes on at its own level. About p / (1 + p) of an env's iterations are replays. Envs that never pass
-   the top (rule 4 never fires) thus still train on the easy levels.
+   the top (rule 4 never fires) thus still train on the easy levels. ``replay_first_fraction`` q sends a
+   share q of the replays to the first level instead (the flat, which a uniform draw over many rungs
+   rarely picks).
 
 A checkpoint loads into a ladder with other levels (a resumed run that inserts rungs, e.g. a groove-depth
 step between two slopes) when every env's saved level is one of the new ladder's: each env keeps its level.
@@ -87,7 +89,9 @@ class TerrainLevelsCurriculum(Curriculum):
                 index = self.indices[env_id]
                 if self.replay[env_id] is None and index > 0 and self._rng.random() < cfg.replay_fraction:
                     self.replays += 1
-                    self.replay[env_id] = int(self._rng.integers(index))
+                    # no extra draw at replay_first_fraction 0: runs without it keep their streams
+                    first = cfg.replay_first_fraction and self._rng.random() < cfg.replay_first_fraction
+                    self.replay[env_id] = 0 if first else int(self._rng.integers(index))
 
     def level_for(self, env_id: int) -> dict[str, Any]:
         check_env_index(env_id, self.num_envs)

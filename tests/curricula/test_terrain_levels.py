@@ -252,3 +252,38 @@ def test_a_replay_hands_an_env_only_levels_strictly_below_its_own():
             if cur.replay[e] is not None:
                 assert LEVELS.index(cur.level_for(e)) < cur.indices[e]
     assert cur.replays > 50
+
+
+def test_replay_first_fraction_sends_that_share_of_replays_to_the_first_level():
+    """An env at the top of many rungs: a uniform replay picks the flat 1 time in 3 here; with
+    replay_first_fraction 0.5 about 1/2 + 1/2 * 1/3 = 2/3 of the replays are the flat, with 1 all of them."""
+    def flat_share(q):
+        cur = make(num_envs=1, replay_fraction=0.9, replay_first_fraction=q, initial_levels=1, seed=5)
+        cur.indices[0] = 3
+        flats = replays = 0
+        for _ in range(600):
+            run(cur, 0, progress=0.5)  # holds at 27 degrees, a replay about every other update
+            if cur.replay[0] is not None:
+                replays += 1
+                flats += cur.replay[0] == 0
+        return flats / replays, replays
+
+    share, replays = flat_share(0.0)
+    assert replays > 200 and 0.25 < share < 0.42
+    assert 0.58 < flat_share(0.5)[0] < 0.76
+    assert flat_share(1.0)[0] == 1.0
+
+
+def test_replay_first_fraction_0_draws_what_runs_before_it_drew():
+    """The default must not change the generator's stream of runs that predate the option: the numbers are
+    those the curriculum gave before it had one (commit a909681)."""
+    cur = make(num_envs=3, replay_fraction=0.5, seed=2, initial_levels=4)
+    for step in range(100):
+        cur.update([episode(e, cur.level_for(e), progress=[0.9, 0.5, 0.05][(step + e) % 3])
+                    for e in range(3)], step)
+    assert (cur.indices, cur.replays) == ([2, 1, 1], 82)
+
+
+def test_replay_first_fraction_outside_0_1_is_refused_by_name():
+    with pytest.raises(ValueError, match="replay_first_fraction"):
+        TerrainLevelsConfig(levels=LEVELS, replay_first_fraction=1.5)
