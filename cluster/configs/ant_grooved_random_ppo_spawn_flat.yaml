@@ -1,0 +1,67 @@
+# Run 11's recipe (configs/ant_grooved_random_ppo_spawn.yaml: PPO, terrain drawn per episode, starts drawn
+# along the slope above the flat rung) with half of the replays sent to the flat rung
+# (replay_first_fraction: 0.5). Run 11's final policy topped 20 degrees in 5/5 and got 5.2 m up 36, but
+# topped the flat in 3/5 only (0.26 on flat variants, against run 10's 0.70): with nine rungs, a uniform replay
+# (replay_fraction 0.2) comes back to the flat about once in eight replays; here a little over half of them.
+# Not yet run (the ledger's next step).
+name: ant_grooved_random_ppo_spawn_flat
+
+env:
+  id: climb/AntGroovedSlope-v0
+  kwargs:
+    course: grooved-18      # 3 m flat, 8 m grooved slope, 2 m flat; the curriculum sets the angle
+    reward_mode: climb
+    stall_steps: 100        # 0.1 m of progress (stall_distance) within 100 steps, or the episode ends
+  max_episode_steps: 1000
+
+algo:
+  name: ppo
+  init_log_std: -1.0      # policy std 0.37 at the start, as the TRPO runs
+  policy_net: {hidden_sizes: [64, 64], activation: tanh}
+  value_net: {hidden_sizes: [64, 64], activation: tanh}
+  n_epochs: 5
+  minibatch_size: 2048
+  learning_rate: 0.0003
+  lr_schedule: adaptive
+  desired_kl: 0.01
+  clip_range: 0.2
+  vf_coef: 1.0
+  max_grad_norm: 1.0
+  ent_coef: 0.0
+
+workers:
+  num_workers: 2
+  envs_per_worker: 4
+
+train:
+  total_steps: 10000000
+  steps_per_iteration: 8192
+  seed: 0
+
+checkpoint:
+  every: 40
+  keep: 3
+
+logging:
+  eval_every: 40
+  eval_episodes: 2
+
+curriculum:
+  kind: terrain_levels
+  terrain_levels:
+    levels:
+      - {slope_deg: 0.0, start_x: 2.0, groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 10.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 20.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 25.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 30.0, start_x: [2.0, 10.5], groove_depth: [0.1, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 33.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 36.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 40.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+      - {slope_deg: 45.0, start_x: [2.0, 10.5], groove_depth: [0.2, 0.3], groove_width: [0.15, 0.25], groove_spacing: [0.4, 0.7], friction: [1.0, 1.5]}
+    #                 0    10   20    25    30    33    36    40    45 degrees
+    promote_progress: [0.5, 0.5, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85]
+    demote_progress: 0.15
+    initial_levels: 2
+    replay_fraction: 0.2
+    replay_first_fraction: 0.5
