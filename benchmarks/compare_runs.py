@@ -9,7 +9,8 @@ writes ``compare_3m.md`` (a table, every number read from the event files) and `
 (training return, deterministic evaluation's max distance and max height, the curriculum level).
 ``--until`` cuts every run at that env step, so that arms of another length compare at the same budget;
 ``--level`` names the level value (e.g. the target slope) whose evaluation statistics get columns, or a
-level's name where two levels share a value (``--level "36,groove_depth=0.2"``: the tag's last part).
+level's name where two levels share a value (``--level 36_groove_depth_0.2``, or ``"36,groove_depth=0.2"``
+for runs written before 2026-12-25: the tag's last part).
 Seeds of one arm: label the runs ``ARM:SEED`` (e.g. ``--run "polyrl:0=runs/p0" --run "polyrl:1=runs/p1"``)
 and pass ``--aggregate``: the table gains one row per arm with the mean over its runs (and the lowest and
 highest of each column), and the picture draws each arm in one colour.

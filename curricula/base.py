@@ -41,14 +41,20 @@ def level_value(level: dict[str, Any], key: str) -> float:
 
 
 def _option_text(value: Any) -> str:
-    return f"{value:g}" if isinstance(value, numbers.Real) and not isinstance(value, bool) else str(value)
+    """An option's value as a plain tag part: ``0.2``, a range ``0.1-0.3``, a name of ``[A-Za-z0-9.-]``."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "-".join(_option_text(v) for v in value)
+    return "".join(ch if ch.isalnum() or ch in ".-" else "-" for ch in str(value))
 
 
 def level_names(levels: Sequence[dict[str, Any]], key: str) -> list[str]:
     """A name per level, for tags and reports: its value (``36``, the ``key`` option as ``{:g}``), and where
-    other levels of ``levels`` share that value, the options in which they differ
-    (``36,groove_depth=0.2`` next to ``36``), so that two rungs of one slope get curves of their own.
-    Equal levels get equal names."""
+    other levels of ``levels`` share that value, the options in which they differ, each as ``_KEY_VALUE``
+    (``36_groove_depth_0.2`` next to ``36``; a range ``36_groove_depth_0.2-0.3``), so that two rungs of one
+    slope get curves of their own under plain tag parts (no ``,`` or ``=``). Equal levels get equal names.
+    Runs written before 2026-12-25 name them ``36,groove_depth=0.2``."""
     values = [level_value(level, key) for level in levels]
     missing = object()
     names = []
@@ -56,7 +62,7 @@ def level_names(levels: Sequence[dict[str, Any]], key: str) -> list[str]:
         group = [other for other, v in zip(levels, values, strict=True) if v == value]
         differing = sorted({k for other in group for k in other if k != key
                             and len({repr(o.get(k, missing)) for o in group}) > 1})
-        suffix = "".join(f",{k}={_option_text(level[k])}" for k in differing if k in level)
+        suffix = "".join(f"_{k}_{_option_text(level[k])}" for k in differing if k in level)
         names.append(f"{value:g}{suffix}")
     return names
 

@@ -5,7 +5,7 @@ episodes, and the env step at which an episode at a level first succeeded ("firs
 curve shows when the Ant first reached the top of each slope. Levels are grouped by name: their value
 (``value_key``, e.g. the slope), rounded to ``bin_width`` when it is positive (continuous levels), and for
 a level of the ladder (``levels``) that shares its value with another, also the options in which they
-differ (:func:`~curricula.base.level_names`: ``36,groove_depth=0.2`` next to ``36``).
+differ (:func:`~curricula.base.level_names`: ``36_groove_depth_0.2`` next to ``36``).
 """
 
 from __future__ import annotations

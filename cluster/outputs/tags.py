@@ -39,7 +39,7 @@ def _level(level: float | str) -> str:
 def curriculum_success_tag(level: float | str) -> str:
     """Success rate of the last episodes at the level of this value or name (``curricula.base.level_names``:
     the value, and the options that tell two levels of one value apart): ``curriculum/success_rate/18``,
-    ``curriculum/success_rate/36,groove_depth=0.2``."""
+    ``curriculum/success_rate/36_groove_depth_0.2``."""
     return f"{CURRICULUM_PREFIX}success_rate/{_level(level)}"
 
 

@@ -17,12 +17,14 @@ LADDER = [{"slope_deg": 30.0, "start_x": 2.0}, RUNG, {"slope_deg": 36.0, "start_
 
 
 def test_a_name_is_the_value_and_what_tells_two_levels_of_one_value_apart():
-    assert level_names(LADDER, "slope_deg") == ["30", "36,groove_depth=0.2", "36", "40"]
+    assert level_names(LADDER, "slope_deg") == ["30", "36_groove_depth_0.2", "36", "40"]
     two = [{"slope_deg": 36.0, "groove_width": 0.25}, {"slope_deg": 36.0, "groove_depth": 0.2}]
-    assert level_names(two, "slope_deg") == ["36,groove_width=0.25", "36,groove_depth=0.2"]
+    assert level_names(two, "slope_deg") == ["36_groove_width_0.25", "36_groove_depth_0.2"]
     assert level_names([{"slope_deg": 9.0}, {"slope_deg": 9.0}], "slope_deg") == ["9", "9"]  # equal levels
     assert level_names([{"course": "steps-18"}, {"course": "slope-18"}], "slope_deg") == [
-        "0,course=steps-18", "0,course=slope-18"]
+        "0_course_steps-18", "0_course_slope-18"]
+    ranges = [{"slope_deg": 36.0, "groove_depth": (0.2, 0.3)}, {"slope_deg": 36.0, "groove_depth": 0.1}]
+    assert level_names(ranges, "slope_deg") == ["36_groove_depth_0.2-0.3", "36_groove_depth_0.1"]
 
 
 def test_rates_first_passes_and_the_highest_passed_level():
@@ -39,10 +41,10 @@ def test_two_rungs_of_one_slope_are_counted_apart():
     stats = LevelStats(levels=LADDER)
     stats.record([episode(0, RUNG, success=True), episode(1, LADDER[2]), episode(2, LADDER[0], success=True)],
                  env_step=50)
-    assert stats.success_rates() == {"30": 1.0, "36,groove_depth=0.2": 1.0, "36": 0.0}
-    assert list(stats.success_rates()) == ["30", "36", "36,groove_depth=0.2"]  # by value, then name
-    assert stats.first_passed == {"30": 50, "36,groove_depth=0.2": 50} and stats.highest_passed == 36.0
-    assert tags.curriculum_success_tag("36,groove_depth=0.2") == "curriculum/success_rate/36,groove_depth=0.2"
+    assert stats.success_rates() == {"30": 1.0, "36_groove_depth_0.2": 1.0, "36": 0.0}
+    assert list(stats.success_rates()) == ["30", "36", "36_groove_depth_0.2"]  # by value, then name
+    assert stats.first_passed == {"30": 50, "36_groove_depth_0.2": 50} and stats.highest_passed == 36.0
+    assert tags.curriculum_success_tag("36_groove_depth_0.2") == "curriculum/success_rate/36_groove_depth_0.2"
     assert tags.curriculum_success_tag(36.0) == "curriculum/success_rate/36"
 
 
@@ -77,5 +79,5 @@ def test_eval_scalars_give_two_rungs_of_one_slope_their_own_tags():
               "levels": [(RUNG, {"max_distance": 3.0, "success": 1.0}),
                          (LADDER[2], {"max_distance": 1.0, "success": 0.0})]}
     out = eval_scalars(result, "slope_deg")
-    assert out[tags.eval_level_tag("max_distance", "36,groove_depth=0.2")] == 3.0
+    assert out[tags.eval_level_tag("max_distance", "36_groove_depth_0.2")] == 3.0
     assert out["eval/max_distance/36"] == 1.0 and out[tags.EVAL_MAX_LEVEL_CLIMBED] == 36.0
