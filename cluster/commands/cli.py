@@ -108,19 +108,32 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
 
     ``climb train --resume RUN --copy-to DEST`` continues a run in a copy, leaving RUN as it was (a results
     folder kept in git, a run to branch from twice): a resume writes events, config and checkpoints into its
-    run folder and rotates the old checkpoints out (``checkpoint.keep``). The copy is made under a temporary
-    name next to ``dest`` and renamed at the end, so an interrupted copy never looks like a run folder.
+    run folder and rotates the old checkpoints out (``checkpoint.keep``). Everything but RUN's event files is
+    copied; DEST names RUN instead (:data:`cluster.outputs.tb.COPIED_FROM`), so TensorBoard draws RUN's
+    steps once (RUN up to the resumed step, DEST from there) while ``climb report DEST`` reads the whole
+    curve. The copy is made under a temporary name next to ``dest`` and renamed at the end, so an interrupted
+    copy never looks like a run folder.
     """
+    import json
     import shutil
+
+    from cluster.outputs.tb import write_copied_from
 
     if dest.exists():
         raise _UsageError(f"--copy-to {dest}: already exists; name a new folder")
     if dest.resolve().is_relative_to(run_dir.resolve()):
         raise _UsageError(f"--copy-to {dest}: inside the run folder {run_dir}; name a folder outside it")
+    try:
+        step = json.loads(resume.with_suffix(".json").read_text())["counters"]["total_steps"]
+    except (OSError, ValueError, KeyError, TypeError):  # no sidecar: read the checkpoint itself
+        from cluster.outputs.checkpoint import load_checkpoint
+
+        step = load_checkpoint(resume)["counters"]["total_steps"]
     dest.parent.mkdir(parents=True, exist_ok=True)
     partial = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
     shutil.rmtree(partial, ignore_errors=True)
-    shutil.copytree(run_dir, partial, symlinks=True)
+    shutil.copytree(run_dir, partial, symlinks=True, ignore=shutil.ignore_patterns("events.out.tfevents.*"))
+    write_copied_from(partial, run_dir, step)
     partial.rename(dest)
     return dest, dest / resume.relative_to(run_dir)
 

@@ -13,7 +13,9 @@ by anyone who wants the curves without starting TensorBoard).
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,7 +29,14 @@ from torch.utils.tensorboard.summary import hparams as hparams_summary
 from cluster.outputs import tags
 from cluster.outputs.video import check_frames, write_mp4
 
-__all__ = ["TBLogger", "episode_means", "read_scalars", "read_text"]
+__all__ = ["COPIED_FROM", "TBLogger", "copied_from", "episode_means", "read_scalars", "read_text",
+           "write_copied_from"]
+
+COPIED_FROM = "copied_from.json"
+"""A run continued in a copy (``climb train --resume RUN --copy-to DEST``) does not copy RUN's event files:
+TensorBoard would draw RUN's steps twice, once in each folder. DEST holds this file instead, naming RUN
+(relative to DEST) and the env step the copy continues from; the readers below prepend RUN's events up to
+that step, so DEST's curves read whole, while TensorBoard draws RUN up to the step and DEST from it on."""
 
 
 def episode_means(episode_stats: Iterable[Mapping[str, Any]]) -> dict[str, float]:
@@ -148,6 +157,34 @@ class TBLogger:
         self.close()
 
 
+def write_copied_from(dest: Path, source: Path, step: int) -> None:
+    """Record in the copy ``dest`` that its events before env step ``step`` are those of ``source``."""
+    rel = os.path.relpath(Path(source).resolve(), Path(dest).resolve())
+    (Path(dest) / COPIED_FROM).write_text(json.dumps({"run": rel, "step": int(step)}, indent=1) + "\n")
+
+
+def copied_from(run_dir: str | Path) -> tuple[Path, int] | None:
+    """``(the run folder this one was copied from, the step it continues from)``, or None when it was not
+    copied, or when that folder is no longer there (the earlier part's curves are then not read)."""
+    path = Path(run_dir) / COPIED_FROM
+    if not path.is_file():
+        return None
+    info = json.loads(path.read_text())
+    source = (Path(run_dir) / info["run"]).resolve()
+    return (source, int(info["step"])) if source.is_dir() else None
+
+
+def _earlier_parts(run_dir: str | Path) -> list[tuple[Path, int]]:
+    """The folders a copied run's earlier events are in, oldest first, each with the step its copy continued
+    from (a copy of a copy: the step of each copy)."""
+    parts, seen, here = [], {Path(run_dir).resolve()}, Path(run_dir)
+    while (link := copied_from(here)) is not None and link[0] not in seen:
+        parts.append(link)
+        seen.add(link[0])
+        here = link[0]
+    return parts[::-1]
+
+
 def _accumulator(run_dir: str | Path):
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "tensors": 0, "images": 0})
     acc.Reload()
@@ -155,21 +192,30 @@ def _accumulator(run_dir: str | Path):
 
 
 def read_scalars(run_dir: str | Path) -> dict[str, list[tuple[int, float]]]:
-    """All scalars of the event files in ``run_dir``: ``{tag: [(step, value), ...]}`` in write order."""
-    acc = _accumulator(run_dir)
-    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags().get("scalars", [])}
+    """All scalars of the event files in ``run_dir``: ``{tag: [(step, value), ...]}`` in write order; for a
+    copied run (:data:`COPIED_FROM`), the source's scalars up to the step the copy continued from first."""
+    out: dict[str, list[tuple[int, float]]] = {}
+    for folder, until in [*_earlier_parts(run_dir), (Path(run_dir), None)]:
+        acc = _accumulator(folder)
+        for tag in acc.Tags().get("scalars", []):
+            # an earlier part's points after the step its copy continued from were redone by the copy
+            points = [(e.step, e.value) for e in acc.Scalars(tag)]
+            out.setdefault(tag, []).extend(p for p in points if until is None or p[0] <= until)
+    return out
 
 
 def read_text(run_dir: str | Path, tag: str = tags.CONFIG_TEXT) -> list[str]:
-    """Text summaries of ``tag`` (e.g. the config) in the event files of ``run_dir``."""
-    acc = _accumulator(run_dir)
-    available = acc.Tags().get("tensors", [])
-    # SummaryWriter.add_text stores tag "x" as "x/text_summary"
-    name = tag if tag in available else f"{tag}/text_summary"
-    if name not in available:
-        return []
+    """Text summaries of ``tag`` (e.g. the config) in the event files of ``run_dir`` (a copied run's source
+    first, as :func:`read_scalars`)."""
     out = []
-    for event in acc.Tensors(name):
-        values = event.tensor_proto.string_val
-        out.extend(v.decode() for v in values)
+    for folder, until in [*_earlier_parts(run_dir), (Path(run_dir), None)]:
+        acc = _accumulator(folder)
+        available = acc.Tags().get("tensors", [])
+        # SummaryWriter.add_text stores tag "x" as "x/text_summary"
+        name = tag if tag in available else f"{tag}/text_summary"
+        if name not in available:
+            continue
+        for event in acc.Tensors(name):
+            if until is None or event.step <= until:
+                out.extend(v.decode() for v in event.tensor_proto.string_val)
     return out

@@ -275,6 +275,10 @@ def ray_two_cpus():
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_train_eval_resume_through_the_cli(ray_two_cpus, tmp_path, capsys):
+    import json
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
     from cluster.outputs import tags
     from cluster.outputs.tb import read_scalars, read_text
 
@@ -325,6 +329,12 @@ def test_train_eval_resume_through_the_cli(ray_two_cpus, tmp_path, capsys):
     assert files(run) == before
     assert load_checkpoint(latest_checkpoint(copy))["counters"]["total_steps"] == 768
     assert [s for s, _ in read_scalars(copy)[tags.EPISODIC_RETURN]] == [128, 256, 384, 512, 640, 768]
+    # ... drawn once in TensorBoard: the copy's own event files hold only the steps it made
+    own = EventAccumulator(str(copy))
+    own.Reload()
+    assert [e.step for e in own.Scalars(tags.EPISODIC_RETURN)] == [640, 768]
+    assert json.loads((copy / "copied_from.json").read_text()) == {"run": "../../runs/cli_e2e", "step": 512}
+    assert len(read_text(copy)) == 3  # the config at the start, the resume and the copy
     assert sorted(p.name for p in copy.parent.iterdir()) == ["b1"]  # no partial copy left beside it
 
 

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from cluster.outputs import tags
-from cluster.outputs.tb import TBLogger, episode_means, read_scalars, read_text
+from cluster.outputs.tb import (
+    TBLogger,
+    copied_from,
+    episode_means,
+    read_scalars,
+    read_text,
+    write_copied_from,
+)
 
 EPISODES = [
     {"return": 10.0, "length": 100, "success": False, "max_height": 0.5, "max_distance": 2.0, "unstable": 0},
@@ -104,3 +111,27 @@ def test_purge_step_drops_events_written_after_the_resumed_checkpoint(tmp_path):
     assert read_scalars(tmp_path)[tags.EPISODIC_RETURN] == [(100, 1.0), (200, 2.0), (300, 9.0)]
     with pytest.raises(ValueError, match="purge_step"):
         TBLogger(tmp_path, purge_step=-1)
+
+
+def test_a_copied_run_reads_its_source_up_to_the_copied_step_and_a_copy_of_a_copy_reads_both(tmp_path):
+    def part(folder, steps, value, text):
+        with TBLogger(folder) as tb:
+            tb.text(tags.CONFIG_TEXT, text, steps[0])
+            for step in steps:
+                tb.scalar(tags.EPISODIC_RETURN, value, step)
+
+    run, copy, again = tmp_path / "run", tmp_path / "branches" / "copy", tmp_path / "again"
+    part(run, [100, 200, 300], 1.0, "run")  # stopped after 300; its newest checkpoint at 200
+    part(copy, [300, 400], 2.0, "copy")
+    write_copied_from(copy, run, 200)
+    part(again, [500], 3.0, "again")
+    write_copied_from(again, copy, 400)
+    assert copied_from(copy) == (run.resolve(), 200)
+    assert read_scalars(copy)[tags.EPISODIC_RETURN] == [(100, 1.0), (200, 1.0), (300, 2.0), (400, 2.0)]
+    assert read_scalars(again)[tags.EPISODIC_RETURN] == [(100, 1.0), (200, 1.0), (300, 2.0), (400, 2.0),
+                                                         (500, 3.0)]
+    assert read_text(again) == ["run", "copy", "again"]
+    # the source moved away: the copy reads as what it holds
+    run.rename(tmp_path / "elsewhere")
+    assert copied_from(copy) is None
+    assert read_scalars(copy)[tags.EPISODIC_RETURN] == [(300, 2.0), (400, 2.0)]
