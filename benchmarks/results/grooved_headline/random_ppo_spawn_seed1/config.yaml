@@ -266,6 +266,7 @@ curriculum:
     demote_progress: 0.15
     initial_levels: 2
     replay_fraction: 0.2
+    replay_first_fraction: 0.0
   schedule:
     steps:
     - 0
