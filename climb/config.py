@@ -63,6 +63,10 @@ class EnvConfig:
     """Number of terrain heights ahead in the observation, [0, 100]."""
     terrain_sample_spacing: float = 0.5
     """Spacing of the terrain samples ahead along x (m), (0, 10]."""
+    terrain_sample_start: float | None = None
+    """Where the first terrain sample lies along x from the torso (m), [-5, 5]; negative values put samples
+    under and behind the Ant (its feet reach about 0.8 m from the torso), as a legged robot's height scan
+    does. None: one spacing ahead (samples at x + spacing * (i + 1))."""
     include_cfrc_ext_in_observation: bool = False
     """Append the clipped cfrc_ext of the 13 bodies (78 values), as Ant-v5 can."""
     reset_noise_scale: float = 0.1
@@ -107,6 +111,10 @@ class EnvConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise invalid_option(name, v, f"an integer in [{lo}, {hi}]")
+        start = self.terrain_sample_start
+        if start is not None and (isinstance(start, bool) or not isinstance(start, (int, float))
+                                  or not -5.0 <= start <= 5.0):
+            raise invalid_option("terrain_sample_start", start, "None or a number in [-5, 5]")
         if not 0.0 <= self.reset_noise_scale <= 1.0:
             raise invalid_option("reset_noise_scale", self.reset_noise_scale, "[0, 1]")
         for name in ("terminate_when_unhealthy", "terminate_on_torso_contact",

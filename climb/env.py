@@ -22,7 +22,8 @@ qpos[2:]               13      torso z, torso quaternion, 8 joint angles (Ant-v5
 qvel                   14      torso linear + angular velocity, 8 joint velocities
 height above surface   1       torso z minus the surface height under the torso (grooves and
                                potholes filled in: ``Course.surface_height``)
-terrain ahead          n       true terrain height at x + spacing*(i+1) (grooves, holes visible)
+terrain ahead          n       true terrain height at x + start + spacing*i (grooves, holes
+                               visible; start: ``terrain_sample_start``, one spacing by default)
                                minus the surface height under the torso
 cfrc_ext (optional)    78      clipped external contact wrenches of the 13 non-world bodies
 =====================  ======  ==============================================================
@@ -219,7 +220,10 @@ class ClimbAntEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
         # x offsets of the terrain samples: 0 (under the torso) then the samples ahead.
-        self._sample_dx = self.cfg.terrain_sample_spacing * np.arange(0, self.cfg.n_terrain_samples + 1)
+        spacing, start = self.cfg.terrain_sample_spacing, self.cfg.terrain_sample_start
+        first = spacing if start is None else start
+        # [0: under the torso (replaced by the torso's height above the surface), then the samples]
+        self._sample_dx = np.concatenate([[0.0], first + spacing * np.arange(self.cfg.n_terrain_samples)])
         self._init_qpos = self.model.qpos0.copy()
         self._init_qvel = np.zeros(self.model.nv)
         self._x_start, self._inv_span = 0.0, 0.0
@@ -395,7 +399,7 @@ class ClimbAntEnv(gymnasium.Env):
 
     # ---------------------------------------------------------------------------------- step
     def _heights(self, x: float) -> np.ndarray:
-        """True terrain heights at x and the samples ahead, shape (1 + n_terrain_samples,)."""
+        """True terrain heights at x and at the samples, shape (1 + n_terrain_samples,)."""
         return _interp(self._sample_dx + x, self._xp, self._zp, self._below, self._below)
 
     def _obs(self, hs: np.ndarray | None = None, surface: float | None = None) -> np.ndarray:

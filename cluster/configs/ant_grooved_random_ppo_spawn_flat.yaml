@@ -3,7 +3,7 @@
 # (replay_first_fraction: 0.5). Run 11's final policy topped 20 degrees in 5/5 and got 5.2 m up 36, but
 # topped the flat in 3/5 only (0.26 on flat variants, against run 10's 0.70): with nine rungs, a uniform replay
 # (replay_fraction 0.2) comes back to the flat about once in eight replays; here a little over half of them.
-# Not yet run (the ledger's next step).
+# Run 12 of the ledger (benchmarks/results/grooved_headline/README.md).
 name: ant_grooved_random_ppo_spawn_flat
 
 env:

@@ -252,6 +252,13 @@ def test_observation_layout():
     ahead = c.height(q[0] + 0.5 * np.arange(1, 5)) - h
     np.testing.assert_allclose(obs[28:], ahead)
     assert obs[28:].max() > 0.0  # the first step is visible ahead
+    # a scan from behind the torso: 0.1 m apart from 0.3 m behind it
+    scan = ClimbAntEnv(course=PRESETS["steps-small"], n_terrain_samples=12, terrain_sample_spacing=0.1,
+                       terrain_sample_start=-0.3, reset_noise_scale=0.0)
+    obs, _ = scan.reset(seed=0, options={"start_x": 2.2})
+    x = scan.data.qpos[0]
+    assert obs.shape == (27 + 1 + 12,)
+    np.testing.assert_allclose(obs[28:], c.height(x - 0.3 + 0.1 * np.arange(12)) - c.height(x))
     big = ClimbAntEnv(course="flat", include_cfrc_ext_in_observation=True, n_terrain_samples=0)
     assert big.reset(seed=0)[0].shape == (27 + 1 + 78,)
 
@@ -372,6 +379,7 @@ def test_info_keys_every_step():
 @pytest.mark.parametrize("kwargs, field", [
     ({"reward_mode": "dense"}, "reward_mode"),
     ({"n_terrain_samples": -1}, "n_terrain_samples"),
+    ({"terrain_sample_start": -6.0}, "terrain_sample_start"),
     ({"healthy_height_range": (1.0, 0.2)}, "healthy_height_range"),
     ({"ctrl_cost_weight": -0.5}, "ctrl_cost_weight"),
     ({"frame_skip": 0}, "frame_skip"),
