@@ -40,7 +40,7 @@ lint:
 	$(BIN)/ruff check .
 
 pytest:
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q --durations=15 tests
 
 train: system-deps $(BIN)/python
 	@$(BIN)/python -c "import torch" 2>/dev/null || $(MAKE) install
