@@ -14,7 +14,12 @@
 # through the head's dashboard port published on 127.0.0.1. Passes when: the job SUCCEEDED; its rollout
 # worker ran in the worker container (workers.json names the worker's hostname, Ray lists 2 nodes); the
 # run folder (checkpoint, TensorBoard events, an EGL-rendered video) is on the shared volume, a host folder,
-# and readable by another host user. Prints the timings and the image size.
+# and readable by another host user. Then a lost worker container: a second worker container joins (both
+# started with `--restart unless-stopped`, as docker/compose.yaml's workers are), a two-worker job starts,
+# and once it has written a checkpoint the raylet of one worker container is killed from the host. Passes
+# when the container restarted on its own, the run went on with the other worker ("did not come back ...
+# goes on"), took the restarted one back ("is back") and the job SUCCEEDED with every step.
+# Prints the timings and the image size.
 #
 # Settings (environment):
 #   IMAGE=localhost/climb-rl:smoke  BASE_IMAGE=localhost/climb-base:bookworm-py311
@@ -25,7 +30,7 @@
 #                                   CONTAINERS_STORAGE_CONF is set
 #   SMOKE_PORT=18265  CLIMB=<repo>/.venv/bin/climb  PY=<repo>/.venv/bin/python  NOFILE / NPROC (container ulimits; default: what
 #   this shell may set)  KEEP=1 (leave the containers running at the end)  SKIP_BUILD=1 (use IMAGE as
-#   it is)  LAYERS=1 (buildah --layers: cache the steps)
+#   it is)  LAYERS=1 (buildah --layers: cache the steps)  SKIP_LOSS=1 (no lost-worker phase)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REPO=$PWD
@@ -45,6 +50,7 @@ fi
 NET=climb-smoke
 HEAD=climb-smoke-head
 WORKER=climb-smoke-worker
+WORKER2=climb-smoke-worker2
 RUNS=$SMOKE_DIR/runs
 
 mkdir -p "$SMOKE_DIR"
@@ -78,7 +84,7 @@ fail() { echo "SMOKE FAILED: $*" >&2; exit 1; }
 
 cleanup() {
     if [ -z "${KEEP:-}" ]; then
-        podman rm -f -t 5 "$HEAD" "$WORKER" >/dev/null 2>&1 || true
+        podman rm -f -t 5 "$HEAD" "$WORKER" "$WORKER2" >/dev/null 2>&1 || true
         podman network rm -f "$NET" >/dev/null 2>&1 || true
     fi
 }
@@ -142,18 +148,23 @@ for _ in $(seq 60); do
 done
 [ -n "$token" ] || { podman logs "$HEAD" | tail -20; fail "the head made no token"; }
 echo "smoke: got the head's token with \`podman exec $HEAD ray get-auth-token\` (${#token} characters)"
-podman run -d --name "$WORKER" --hostname climb-worker "${node_opts[@]}" -e RAY_AUTH_TOKEN="$token" "$IMAGE" \
+# as docker/compose.yaml's workers: a container whose raylet dies starts again and rejoins
+worker_opts=("${node_opts[@]}" --restart unless-stopped -e RAY_AUTH_TOKEN="$token")
+podman run -d --name "$WORKER" --hostname climb-worker "${worker_opts[@]}" "$IMAGE" \
     ray start --address climb-head:6379 --block --num-cpus 2 --object-store-memory 200000000 >/dev/null
 export RAY_AUTH_TOKEN=$token
-nodes=""
-for _ in $(seq 120); do
-    nodes=$("$PY" - "http://127.0.0.1:$SMOKE_PORT" <<'EOF' 2>"$SMOKE_DIR/nodes.err" || true
+# alive nodes as "ip(head):Ncpu ...", from Ray's state API through the head's dashboard port
+nodes_alive() {
+    "$PY" - "http://127.0.0.1:$SMOKE_PORT" <<'EOF' 2>"$SMOKE_DIR/nodes.err" || true
 import sys
 from ray.util.state import list_nodes
 alive = [n for n in list_nodes(address=sys.argv[1]) if n.state == "ALIVE"]
 print(" ".join(f"{n.node_ip}{'(head)' if n.is_head_node else ''}:{n.resources_total.get('CPU', 0):g}cpu" for n in alive))
 EOF
-)
+}
+nodes=""
+for _ in $(seq 120); do
+    nodes=$(nodes_alive)
     [ "$(wc -w <<<"$nodes")" = 2 ] && break
     sleep 1
 done
@@ -170,7 +181,7 @@ set +e
     --set logging.run_name=smoke --set workers.num_workers=1 --set workers.envs_per_worker=2 \
     --set train.total_steps=512 --set train.steps_per_iteration=256 --set env.max_episode_steps=128 \
     --set 'algo.policy_net.hidden_sizes=[16]' --set 'algo.value_net.hidden_sizes=[16]' \
-    --set algo.value_epochs=1 --set checkpoint.every=1 --set logging.eval_every=0 \
+    --set algo.n_epochs=1 --set algo.minibatch_size=128 --set checkpoint.every=1 --set logging.eval_every=0 \
     --set logging.video_every=2 --set logging.video_steps=50 > "$SMOKE_DIR/submit.log" 2>&1
 code=$?
 set -e
@@ -204,6 +215,49 @@ private=$(find "$run" -type f ! -perm -o=r | sed "s|$run/||" | tr '\n' ' ')
 [ -z "$private" ] || echo "NOTE  not readable by other host users (mode 600): $private"
 ls -R "$run" | head -20
 end "checks"
+
+if [ -z "${SKIP_LOSS:-}" ]; then
+    begin "a lost worker container: the run goes on and takes it back"
+    podman run -d --name "$WORKER2" --hostname climb-worker2 "${worker_opts[@]}" "$IMAGE" \
+        ray start --address climb-head:6379 --block --num-cpus 1 --object-store-memory 200000000 >/dev/null
+    for _ in $(seq 120); do [ "$(nodes_alive | wc -w)" = 3 ] && break; sleep 1; done
+    echo "smoke: Ray nodes: $(nodes_alive)"
+    loss=$RUNS/loss
+    # three workers of one CPU fill the three worker CPUs, so one runs in worker2 and nothing else has room
+    # for it while worker2 is gone (the learner needs no CPU; the head has none)
+    "$CLIMB" submit default --address "http://127.0.0.1:$SMOKE_PORT" --logdir /runs \
+        --set logging.run_name=loss --set workers.num_workers=3 --set workers.envs_per_worker=2 \
+        --set workers.recovery_timeout_s=10 --set train.total_steps=153600 --set train.steps_per_iteration=1536 \
+        --set env.max_episode_steps=128 --set 'algo.policy_net.hidden_sizes=[16]' \
+        --set 'algo.value_net.hidden_sizes=[16]' --set algo.n_epochs=1 --set algo.minibatch_size=512 --set checkpoint.every=2 \
+        --set logging.eval_every=0 > "$SMOKE_DIR/loss.log" 2>&1 &
+    submit_pid=$!
+    for _ in $(seq 300); do ls "$loss"/checkpoints/*.pt >/dev/null 2>&1 && break; sleep 1; done
+    ls "$loss"/checkpoints/*.pt >/dev/null 2>&1 || { kill "$submit_pid"; tail -20 "$SMOKE_DIR/loss.log"; fail "no checkpoint"; }
+    killed_at=$(date +%s)
+    # from the host: the raylet whose PID namespace is the container's (the image has no pkill)
+    ns=$(readlink "/proc/$(podman inspect --format '{{.State.Pid}}' "$WORKER2")/ns/pid")
+    killed=""
+    for pid in $(pgrep -f 'raylet/raylet '); do
+        [ "$(readlink "/proc/$pid/ns/pid")" = "$ns" ] && kill -9 "$pid" && killed="$killed $pid"
+    done
+    [ -n "$killed" ] || fail "found no raylet of $WORKER2 to kill"
+    echo "smoke: killed the raylet of $WORKER2 (host pid$killed) once $(ls "$loss"/checkpoints/*.pt | head -1) existed"
+    set +e
+    wait "$submit_pid"
+    code=$?
+    set -e
+    grep -E 'did not come back|is back|finished:|total_steps' "$SMOKE_DIR/loss.log" | cut -c1-200 || true
+    steps=$(grep -Eo 'total_steps += [0-9]+' "$SMOKE_DIR/loss.log" | grep -Eo '[0-9]+$' | tail -1)
+    restarts=$(podman inspect --format '{{.RestartCount}}' "$WORKER2")
+    check "the killed worker container restarted on its own (--restart unless-stopped): $restarts restart(s)" \
+          "[ '$restarts' -ge 1 ] && [ \"\$(podman inspect --format '{{.State.Running}}' '$WORKER2')\" = true ]"
+    check "the run went on without the lost worker" "grep -q 'did not come back' '$SMOKE_DIR/loss.log'"
+    check "and took it back when its container rejoined" "grep -q 'is back' '$SMOKE_DIR/loss.log'"
+    check "the job SUCCEEDED with every step ($(( $(date +%s) - killed_at )) s after the kill)" \
+          "[ $code = 0 ] && grep -q 'finished: SUCCEEDED' '$SMOKE_DIR/loss.log' && [ '${steps:-0}' -ge 153600 ]"
+    end "lost worker"
+fi
 
 echo
 echo "=== timings"
