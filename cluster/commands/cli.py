@@ -103,6 +103,14 @@ def resolve_run_dir(cfg: Any, resume: str | None) -> tuple[Path, Path | None]:
     return run_dir, None
 
 
+def check_copy_to(run_dir: Path, dest: Path) -> None:
+    """``--copy-to DEST`` names a new folder outside the run folder (a usage error otherwise)."""
+    if dest.exists():
+        raise _UsageError(f"--copy-to {dest}: already exists; name a new folder")
+    if dest.resolve().is_relative_to(run_dir.resolve()):
+        raise _UsageError(f"--copy-to {dest}: inside the run folder {run_dir}; name a folder outside it")
+
+
 def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
     """Copy the run folder ``run_dir`` to the new folder ``dest`` and return (dest, the copy of ``resume``).
 
@@ -119,10 +127,7 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
 
     from cluster.outputs.tb import write_copied_from
 
-    if dest.exists():
-        raise _UsageError(f"--copy-to {dest}: already exists; name a new folder")
-    if dest.resolve().is_relative_to(run_dir.resolve()):
-        raise _UsageError(f"--copy-to {dest}: inside the run folder {run_dir}; name a folder outside it")
+    check_copy_to(run_dir, dest)
     try:
         step = json.loads(resume.with_suffix(".json").read_text())["counters"]["total_steps"]
     except (OSError, ValueError, KeyError, TypeError):  # no sidecar: read the checkpoint itself
@@ -142,30 +147,28 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from cluster.config.loader import load_config
 
     cfg = load_config(args.config, args.set)  # before torch, MuJoCo and Ray load: a typo costs no seconds
-    from cluster.outputs.checkpoint import checkpoint_info
     from cluster.outputs.run_folder import write_run_config
-    from cluster.runtime.driver import train
-    from cluster.runtime.factory import check_env
-    from cluster.runtime.transfer import prepare_transfer
+    from cluster.runtime.driver import train_prepared
+    from cluster.runtime.prepare import prepare
 
-    check_env(cfg)  # env kwargs, the curriculum's level, the action space: here rather than inside an actor
     if args.logdir is not None:
         cfg = dataclasses.replace(cfg, logging=dataclasses.replace(cfg.logging, logdir=str(args.logdir)))
     run_dir, resume = resolve_run_dir(cfg, args.resume)
     if args.copy_to is not None and resume is None:
         raise _UsageError("--copy-to needs --resume RUN (the run to copy and continue)")
-    if resume is not None:
-        checkpoint_info(resume)  # a truncated/foreign file fails here with a clear message, before Ray starts
-    else:
-        # transfer.checkpoint: exists, same algorithm, same obs/action sizes, layer names exist. A resumed run
-        # skips this: its own checkpoint holds the transferred weights, the source run may be gone.
-        prepare_transfer(cfg)
+    if args.copy_to is not None:
+        check_copy_to(run_dir, Path(args.copy_to))
+    # The one validation pass (env kwargs, every level of the curriculum, the action space, the transfer
+    # source of a fresh run or the checkpoint of a resumed one), before the run folder is written and before
+    # Ray starts; the run trusts what it returns.
+    setup = prepare(cfg, run_dir, resume)
     if resume is not None and args.logdir is not None:
         print(f"climb: note: --logdir is ignored with --resume (the run continues in {run_dir})",
               file=sys.stderr)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if args.copy_to is not None:
         run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
+        setup = setup.moved_to(run_dir)
     try:
         write_run_config(run_dir, cfg, "--copy-to" if args.copy_to else "--resume" if resume else
                          "--logdir / logging.logdir")
@@ -173,7 +176,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise _UsageError(str(err)) from None
     print(f"climb: run folder {run_dir}" + (f" (resuming {resume})" if resume else ""), flush=True)
     try:
-        result = train(cfg, run_dir, resume=resume, address=address, progress=not args.no_progress)
+        result = train_prepared(setup, address=address, progress=not args.no_progress)
     except (LearnerDiedError, WorkersLostError) as err:
         print(f"climb: error: {err}", file=sys.stderr)
         print(continue_line(run_dir, cfg.train.total_steps), file=sys.stderr)

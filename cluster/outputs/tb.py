@@ -205,8 +205,8 @@ def read_scalars(run_dir: str | Path) -> dict[str, list[tuple[int, float]]]:
 
 
 def read_text(run_dir: str | Path, tag: str = tags.CONFIG_TEXT) -> list[str]:
-    """Text summaries of ``tag`` (e.g. the config) in the event files of ``run_dir`` (a copied run's source
-    first, as :func:`read_scalars`)."""
+    """Text summaries of ``tag`` (e.g. the config) in the event files of ``run_dir`` in step order (a copied
+    run's source first, as :func:`read_scalars`)."""
     out = []
     for folder, until in [*_earlier_parts(run_dir), (Path(run_dir), None)]:
         acc = _accumulator(folder)
@@ -215,7 +215,10 @@ def read_text(run_dir: str | Path, tag: str = tags.CONFIG_TEXT) -> list[str]:
         name = tag if tag in available else f"{tag}/text_summary"
         if name not in available:
             continue
-        for event in acc.Tensors(name):
+        # by step: TensorBoard reads a folder's event files in name order, and two files one process opened
+        # within a second are named by a counter (".9" sorts after ".10")
+        events = sorted(acc.Tensors(name), key=lambda e: (e.step, e.wall_time))
+        for event in events:
             if until is None or event.step <= until:
                 out.extend(v.decode() for v in event.tensor_proto.string_val)
     return out

@@ -44,12 +44,12 @@ from cluster.config import registry
 from cluster.config.sections import ExperimentConfig
 from cluster.errors import LearnerDiedError, LevelRejectedError, WorkersLostError
 from cluster.runtime.backend import RayBackend
-from cluster.runtime.placement import workers_for_resume
-from cluster.runtime.prepare import prepare
+from cluster.runtime.prepare import RunSetup, prepare, set_aside_abandoned
 from cluster.runtime.ray_messages import keep_ray_messages
 from cluster.runtime.run import Run
 
-__all__ = ["RAY_MESSAGES_FILE", "LearnerDiedError", "WorkersLostError", "init_ray", "run_loop", "train"]
+__all__ = ["RAY_MESSAGES_FILE", "LearnerDiedError", "WorkersLostError", "init_ray", "run_loop", "train",
+           "train_prepared"]
 
 #: the run folder's file of Ray's messages about its processes (``cluster.runtime.ray_messages``): on the
 #: terminal each is one line
@@ -118,18 +118,29 @@ def train(cfg: ExperimentConfig, run_dir: Path, resume: Path | None = None, addr
         LearnerDiedError: the learner actor died (message names the checkpoint to resume from).
         WorkersLostError: a worker died more often than ``workers.max_restarts``.
         cluster.outputs.checkpoint.CheckpointError: ``resume`` is missing, truncated or foreign.
+        cluster.errors.ConfigError: what :func:`cluster.runtime.prepare.prepare` finds (before Ray starts).
     """
-    run_dir = Path(run_dir)
+    setup = prepare(cfg, Path(run_dir), Path(resume) if resume is not None else None)
+    return train_prepared(setup, address=address, progress=progress, backend=backend,
+                          on_iteration=on_iteration)
+
+
+def train_prepared(setup: RunSetup, address: str | None = None, progress: bool = True,
+                   backend: RayBackend | None = None,
+                   on_iteration: Callable[[Run], None] | None = None) -> dict:
+    """:func:`train` of a run already checked by :func:`cluster.runtime.prepare.prepare` (the CLI checks
+    before it writes the run folder); the arguments and the result are :func:`train`'s."""
+    run_dir = setup.run_dir
     run_dir.mkdir(parents=True, exist_ok=True)
-    started_ray = init_ray(cfg, address)
+    started_ray = init_ray(setup.cfg, address)
     run = None
     restore_sigterm = _sigterm_as_interrupt()
     restore_printing = keep_ray_messages(run_dir / RAY_MESSAGES_FILE)
     try:
         backend = backend if backend is not None else RayBackend()
-        if resume is not None:
-            cfg = workers_for_resume(cfg, backend.node_resources())
-        setup = prepare(cfg, run_dir, Path(resume) if resume is not None else None)
+        if setup.resume_state is not None:
+            setup = setup.fitted_to(backend.node_resources())
+        set_aside_abandoned(setup)
         run = Run(setup, backend, progress)
         interrupted = run_loop(run, on_iteration)
         summary = run.summary(interrupted)

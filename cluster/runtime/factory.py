@@ -137,7 +137,8 @@ def check_env(cfg: ExperimentConfig) -> None:
     """Build one env of the config and reset it at every level of the curriculum, then close it; check
     that the exploration suits its action space (:func:`check_spaces`).
 
-    The CLI calls this before starting Ray, so a misspelt env kwarg or reset option is a one-line
+    Every run calls this in :func:`cluster.runtime.prepare.prepare`, before Ray starts (and ``climb sweep``
+    and ``climb submit`` before they launch anything), so a misspelt env kwarg or reset option is a one-line
     :class:`ConfigError` instead of a traceback from inside an actor.
     """
     curriculum = make_run_curriculum(cfg)

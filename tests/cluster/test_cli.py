@@ -52,6 +52,7 @@ def no_training(monkeypatch):
         raise AssertionError("cluster.runtime.driver.train was called for an invalid command")
 
     monkeypatch.setattr(cluster.runtime.driver, "train", must_not_run)
+    monkeypatch.setattr(cluster.runtime.driver, "train_prepared", must_not_run)
     was_running = _ray_running()
     yield
     assert _ray_running() == was_running  # no Ray started either

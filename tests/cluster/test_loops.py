@@ -19,7 +19,7 @@ from cluster.outputs import tags  # noqa: E402
 from cluster.outputs.tb import read_scalars  # noqa: E402
 from cluster.runtime.backend import InlineBackend  # noqa: E402
 from cluster.runtime.loops import AsyncLoop, SyncLoop, mean_metrics  # noqa: E402
-from cluster.runtime.prepare import prepare  # noqa: E402
+from cluster.runtime.prepare import prepare, set_aside_abandoned  # noqa: E402
 from cluster.runtime.run import Run  # noqa: E402
 
 SMALL = {"hidden_sizes": [16]}
@@ -112,6 +112,46 @@ def test_a_resumed_run_continues_the_counters_and_the_learner(tmp_path):
         assert loop.done() and resumed.counters.iteration == 2
     finally:
         resumed.close()
+
+
+def test_prepare_checks_every_level_writes_nothing_and_its_setup_follows_a_copy_and_a_smaller_cluster(
+        tmp_path):
+    import shutil
+
+    from cluster.errors import ConfigError
+
+    climb = {"env": {"id": "climb/AntSlope-v0", "max_episode_steps": 50}, "algo": TRPO["algo"],
+             "workers": {"num_workers": 2, "envs_per_worker": 2}, "train": TRPO["train"],
+             "curriculum": {"kind": "threshold",
+                            "threshold": {"levels": [{"slope_deg": 9}, {"slope_deg": 95}]}}}
+    with pytest.raises(ConfigError, match=r"rejected the level \{'slope_deg': 95\}"):
+        prepare(config_from_dict(climb), tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()  # the check comes before anything is written
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    run = start({**TRPO, "checkpoint": {"every": 1}}, run_dir)
+    try:
+        loop = SyncLoop(run)
+        loop.step()
+        loop.step()
+    finally:
+        run.close()
+    first, second = (run_dir / "checkpoints" / f"ckpt_00000{i}.pt" for i in (1, 2))
+    assert first.is_file() and second.is_file()
+    cfg = config_from_dict(TRPO)
+    setup = prepare(cfg, run_dir, first)
+    assert second.is_file() and setup.last_checkpoint == first  # preparing a branch moves nothing ...
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    moved = setup.moved_to(copy)
+    assert moved.run_dir == copy and moved.last_checkpoint == copy / "checkpoints" / first.name
+    set_aside_abandoned(moved)  # ... starting it sets the copy's newer checkpoint aside, not the run's
+    assert not (copy / "checkpoints" / second.name).exists() and second.is_file()
+    # a resume onto a cluster that holds one of the two workers (batch 200 over 2 envs)
+    assert setup.fitted_to([{"CPU": 8.0}]) is setup
+    small = setup.fitted_to([{"CPU": 1.0}])
+    assert small.cfg.workers.num_workers == 1 and small.worker_spec.base_seed == setup.worker_spec.base_seed
 
 
 def test_mean_metrics_skips_non_finite_values():
@@ -232,9 +272,9 @@ def test_a_finished_run_evaluates_its_final_weights_and_says_what_it_climbed(tmp
         assert run_loop(run) is False
         text = run.summary(False)["eval_climbed"]
         assert text.endswith("(evaluation at env step 400: the top in >= half of its episodes)"), text
-        assert [s for s, _ in read_scalars(tmp_path)[tags.EVAL_RETURN]] == [400]
     finally:
         run.close()
+    assert [s for s, _ in read_scalars(tmp_path)[tags.EVAL_RETURN]] == [400]  # closed: the events are on disk
 
 
 def test_a_checkpoint_is_written_once_checkpoint_every_minutes_have_passed(tmp_path):
