@@ -30,8 +30,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 from benchmarks.report import command, parser, write_report  # noqa: E402
+from cluster.commands.report import finish_figure  # noqa: E402
 from cluster.outputs import tags  # noqa: E402
-from cluster.outputs.report import finish_figure  # noqa: E402
 
 
 def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:

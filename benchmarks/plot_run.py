@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from benchmarks.report import parser
-from cluster.outputs.report import plot_curves  # what `climb report` draws
+from cluster.commands.report import plot_curves  # what `climb report` draws
 
 
 def plot(run_dir: Path, out: Path, title: str | None = None) -> Path:

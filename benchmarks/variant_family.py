@@ -20,9 +20,9 @@ import sys
 import numpy as np
 
 from benchmarks.report import header, parser, write_report
-from cluster.outputs.report import REPS, bootstrap_mean
-from cluster.outputs.report import parse_seeds as report_seeds
-from cluster.outputs.report import variant_family as run_family
+from cluster.commands.report import REPS, bootstrap_mean
+from cluster.commands.report import parse_seeds as report_seeds
+from cluster.commands.report import variant_family as run_family
 
 
 def parse_seeds(text: str) -> list[int]:

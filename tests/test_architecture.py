@@ -114,6 +114,19 @@ def test_arrows_between_the_packages_point_one_way(package, allowed):
             assert not wrong, f"{name} imports {sorted(wrong)}"
 
 
+@pytest.mark.parametrize("room, allowed", [
+    ("config", {"config", "errors"}),
+    ("outputs", {"outputs", "config", "errors"}),
+    ("runtime", {"runtime", "outputs", "config", "errors"}),
+])
+def test_the_rooms_of_cluster_point_one_way(room, allowed):
+    """Inside cluster: commands -> runtime -> outputs -> config (and errors, which all may use)."""
+    for name, deps in import_graph().items():
+        if name.startswith(f"cluster.{room}."):
+            wrong = {d for d in deps if d.startswith("cluster.") and d.split(".")[1] not in allowed}
+            assert not wrong, f"{name} imports {sorted(wrong)}"
+
+
 def test_cluster_modules_import_at_the_top():
     """Only the CLI imports inside functions (its docstring says why: `climb --help` without torch)."""
     for name, path in MODULES.items():

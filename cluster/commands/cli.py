@@ -374,7 +374,7 @@ def _cmd_configs(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from cluster.outputs.report import DEFAULT_SLOPES, parse_seeds, report, runs_in
+    from cluster.commands.report import DEFAULT_SLOPES, parse_seeds, report, runs_in
 
     if args.episodes < 1:
         raise _UsageError(f"--episodes: {args.episodes} is outside [1, inf)")

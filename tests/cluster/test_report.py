@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cluster.commands import cli
-from cluster.outputs.report import interval_estimates, iqm, parse_seeds, runs_in, steepest_climbed
+from cluster.commands.report import interval_estimates, iqm, parse_seeds, runs_in, steepest_climbed
 from tests.script_module import REPO
 
 HEADLINE = REPO / "benchmarks/results/grooved_headline"
