@@ -5,6 +5,8 @@
 # Ant's feet reach about 0.8 m from its torso). Here 25 heights 0.1 m apart from 0.8 m behind the torso to
 # 1.6 m ahead, as legged robots' height scans (legged_gym: a 0.1 m grid around the base) see the ground their
 # feet land on. The observation has 53 entries (run 11: 33), so nothing transfers from the earlier runs.
+# Run 13 of the ledger (benchmarks/results/grooved_headline/README.md): at 10M steps with the 64-64 policy it
+# learned slower than run 11 and its final policy is worse on every slope.
 name: ant_grooved_random_ppo_spawn_scan
 
 env:
