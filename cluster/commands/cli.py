@@ -111,8 +111,9 @@ def check_copy_to(run_dir: Path, dest: Path) -> None:
         raise _UsageError(f"--copy-to {dest}: inside the run folder {run_dir}; name a folder outside it")
 
 
-def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
-    """Copy the run folder ``run_dir`` to the new folder ``dest`` and return (dest, the copy of ``resume``).
+def copy_run(run_dir: Path, resume: Path, dest: Path, step: int) -> tuple[Path, Path]:
+    """Copy the run folder ``run_dir`` to the new folder ``dest`` and return (dest, the copy of ``resume``);
+    ``step`` is the env step of ``resume`` (its counters, which the caller has already read).
 
     ``climb train --resume RUN --copy-to DEST`` continues a run in a copy, leaving RUN as it was (a results
     folder kept in git, a run to branch from twice): a resume writes events, config and checkpoints into its
@@ -122,18 +123,11 @@ def copy_run(run_dir: Path, resume: Path, dest: Path) -> tuple[Path, Path]:
     curve. The copy is made under a temporary name next to ``dest`` and renamed at the end, so an interrupted
     copy never looks like a run folder.
     """
-    import json
     import shutil
 
     from cluster.outputs.tb import write_copied_from
 
     check_copy_to(run_dir, dest)
-    try:
-        step = json.loads(resume.with_suffix(".json").read_text())["counters"]["total_steps"]
-    except (OSError, ValueError, KeyError, TypeError):  # no sidecar: read the checkpoint itself
-        from cluster.outputs.checkpoint import load_checkpoint
-
-        step = load_checkpoint(resume)["counters"]["total_steps"]
     dest.parent.mkdir(parents=True, exist_ok=True)
     partial = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
     shutil.rmtree(partial, ignore_errors=True)
@@ -167,7 +161,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
               file=sys.stderr)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if args.copy_to is not None:
-        run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to))
+        run_dir, resume = copy_run(run_dir, resume, Path(args.copy_to), int(setup.counters["total_steps"]))
         setup = setup.moved_to(run_dir)
     try:
         write_run_config(run_dir, cfg, "--copy-to" if args.copy_to else "--resume" if resume else
