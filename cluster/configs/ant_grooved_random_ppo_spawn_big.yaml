@@ -36,6 +36,7 @@ workers:
 train:
   total_steps: 10000000
   steps_per_iteration: 8192
+  learner_threads: 2       # the workers wait while PPO's epochs run: the update may use both cores
   seed: 0
 
 checkpoint:
