@@ -68,6 +68,7 @@ class RunLogger:
         self.pbar = tqdm(total=total, initial=min(step, total), unit="step", dynamic_ncols=True,
                          smoothing=0.1) if progress else None
         self.value_key = cfg.curriculum.value_key
+        self.eval_every = cfg.logging.eval_every
         self.perf = PerfRecorder()
         self.recent_returns: collections.deque = collections.deque(maxlen=100)
         self.last_episode_means: dict[str, float] = {}
@@ -170,7 +171,7 @@ class RunLogger:
         """The run summary's entries about episodes and evaluations."""
         return {"mean_return": self.last_episode_means.get(tags.EPISODIC_RETURN, float("nan")),
                 "episode_means": dict(self.last_episode_means), "last_eval": dict(self.last_eval),
-                "eval_climbed": _climbed_text(self.last_climbed)}
+                "eval_climbed": _climbed_text(self.last_climbed, self.eval_every)}
 
     def flush(self) -> None:
         self.tb.flush()
@@ -181,11 +182,13 @@ class RunLogger:
             self.tb.close()
 
 
-def _climbed_text(climbed: tuple[int, list[str]] | None) -> str:
+def _climbed_text(climbed: tuple[int, list[str]] | None, eval_every: int) -> str:
     """``"0, 10, 20 (evaluation at env step N: the top in >= half the episodes)"``, or why there is
-    none."""
+    none: evaluation off, or the run stopped before its first one."""
     if climbed is None:
-        return "no evaluation (logging.eval_every 0)"
+        if eval_every == 0:
+            return "no evaluation (logging.eval_every 0)"
+        return f"no evaluation yet (logging.eval_every {eval_every})"
     step, names = climbed
     levels = ", ".join(names) or "no level"
     return f"{levels} (evaluation at env step {step}: the top in >= half of its episodes)"

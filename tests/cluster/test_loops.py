@@ -268,7 +268,7 @@ def test_a_finished_run_evaluates_its_final_weights_and_says_what_it_climbed(tmp
     raw = {**TRPO, "logging": {"eval_every": 3, "eval_episodes": 1}}  # 2 iterations: no periodic eval
     run = start(raw, tmp_path)
     try:
-        assert run.summary(False)["eval_climbed"] == "no evaluation (logging.eval_every 0)"
+        assert run.summary(False)["eval_climbed"] == "no evaluation yet (logging.eval_every 3)"
         assert run_loop(run) is False
         text = run.summary(False)["eval_climbed"]
         assert text.endswith("(evaluation at env step 400: the top in >= half of its episodes)"), text
