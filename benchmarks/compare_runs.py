@@ -32,12 +32,11 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from benchmarks.report import command, parser, write_report  # noqa: E402
 from cluster.commands.report import finish_figure  # noqa: E402
 from cluster.outputs import tags  # noqa: E402
+from cluster.outputs.tb import run_parts  # noqa: E402
 
 
-def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:
-    """``{tag: [(step, value, wall_time), ...]}`` of every scalar up to env step ``until`` (a run folder,
-    or one event file)."""
-    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+def _load_folder(folder: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:
+    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0})
     acc.Reload()
     out = {}
     for tag in acc.Tags().get("scalars", []):
@@ -48,14 +47,33 @@ def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, f
     return out
 
 
+def _parts(run_dir: Path, until: int | None) -> list[tuple[Path, int | None]]:
+    """The run's folders (a copied run's sources first, see ``run_parts``), each cut at ``until`` too."""
+    if run_dir.is_file():
+        return [(run_dir, until)]
+    return [(folder, last if until is None else until if last is None else min(last, until))
+            for folder, last in run_parts(run_dir)]
+
+
+def load(run_dir: Path, until: int | None) -> dict[str, list[tuple[int, float, float]]]:
+    """``{tag: [(step, value, wall_time), ...]}`` of every scalar up to env step ``until`` (a run folder,
+    a copied run's sources included, or one event file)."""
+    out: dict[str, list[tuple[int, float, float]]] = {}
+    for folder, last in _parts(run_dir, until):
+        for tag, points in _load_folder(folder, last).items():
+            out.setdefault(tag, []).extend(points)
+    return out
+
+
 def wall_minutes(run_dir: Path, until: int | None) -> float:
-    """Minutes the run was writing, summed over its event files (one per start or resume), so that the
-    time between a run and its resume does not count."""
+    """Minutes the run was writing, summed over its event files (one per start or resume, a copied run's
+    sources included), so that the time between a run and its resume does not count."""
     spans = []
-    for path in [run_dir] if run_dir.is_file() else sorted(run_dir.glob("events.out.tfevents.*")):
-        walls = [w for points in load(path, until).values() for _, _, w in points]
-        if walls:
-            spans.append(max(walls) - min(walls))
+    for folder, last in _parts(run_dir, until):
+        for path in [folder] if folder.is_file() else sorted(folder.glob("events.out.tfevents.*")):
+            walls = [w for points in _load_folder(path, last).values() for _, _, w in points]
+            if walls:
+                spans.append(max(walls) - min(walls))
     return sum(spans) / 60 if spans else math.nan
 
 

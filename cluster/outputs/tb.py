@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,20 @@ def episode_means(episode_stats: Iterable[Mapping[str, Any]]) -> dict[str, float
     return {tag: sums[tag] / counts[tag] for tag in sums}
 
 
+def _after_the_newest_event_file(run_dir: Path) -> None:
+    """Wait, if need be, until the clock's second is past that of the newest event file in ``run_dir``.
+
+    TensorBoard reads a folder's event files in name order, and a name is
+    ``events.out.tfevents.<second>.<host>.<pid>.<counter>``: two files opened within one second sort by pid
+    and counter as text (".10" before ".9"), so a resume's purge could be read before the events it purges.
+    A resume within a second of the last start happens only in tests; it costs them at most a second.
+    """
+    seconds = [int(p.name.split(".")[3]) for p in run_dir.glob("events.out.tfevents.*")
+               if len(p.name.split(".")) > 3 and p.name.split(".")[3].isdigit()]
+    if seconds and (wait := max(seconds) + 1 - time.time()) > 0:
+        time.sleep(wait)
+
+
 class TBLogger:
     """Thin wrapper around ``torch.utils.tensorboard.SummaryWriter`` writing into ``run_dir``.
 
@@ -77,6 +92,7 @@ class TBLogger:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if purge_step is not None and (isinstance(purge_step, bool) or purge_step < 0):
             raise ValueError(f"purge_step: {purge_step!r} is outside [0, inf)")
+        _after_the_newest_event_file(self.run_dir)
         self._writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step, flush_secs=flush_secs)
 
     # scalars ------------------------------------------------------------------------------------
@@ -174,15 +190,16 @@ def copied_from(run_dir: str | Path) -> tuple[Path, int] | None:
     return (source, int(info["step"])) if source.is_dir() else None
 
 
-def _earlier_parts(run_dir: str | Path) -> list[tuple[Path, int]]:
-    """The folders a copied run's earlier events are in, oldest first, each with the step its copy continued
-    from (a copy of a copy: the step of each copy)."""
+def run_parts(run_dir: str | Path) -> list[tuple[Path, int | None]]:
+    """The folders whose event files make up a run, oldest first, each with the last step of its events that
+    counts: for a copied run (:data:`COPIED_FROM`) its sources, each up to the step its copy continued from (a
+    copy of a copy: the step of each copy), then ``run_dir`` itself (``None``: all of it)."""
     parts, seen, here = [], {Path(run_dir).resolve()}, Path(run_dir)
     while (link := copied_from(here)) is not None and link[0] not in seen:
         parts.append(link)
         seen.add(link[0])
         here = link[0]
-    return parts[::-1]
+    return [*parts[::-1], (Path(run_dir), None)]
 
 
 def _accumulator(run_dir: str | Path):
@@ -195,7 +212,7 @@ def read_scalars(run_dir: str | Path) -> dict[str, list[tuple[int, float]]]:
     """All scalars of the event files in ``run_dir``: ``{tag: [(step, value), ...]}`` in write order; for a
     copied run (:data:`COPIED_FROM`), the source's scalars up to the step the copy continued from first."""
     out: dict[str, list[tuple[int, float]]] = {}
-    for folder, until in [*_earlier_parts(run_dir), (Path(run_dir), None)]:
+    for folder, until in run_parts(run_dir):
         acc = _accumulator(folder)
         for tag in acc.Tags().get("scalars", []):
             # an earlier part's points after the step its copy continued from were redone by the copy
@@ -208,7 +225,7 @@ def read_text(run_dir: str | Path, tag: str = tags.CONFIG_TEXT) -> list[str]:
     """Text summaries of ``tag`` (e.g. the config) in the event files of ``run_dir`` in step order (a copied
     run's source first, as :func:`read_scalars`)."""
     out = []
-    for folder, until in [*_earlier_parts(run_dir), (Path(run_dir), None)]:
+    for folder, until in run_parts(run_dir):
         acc = _accumulator(folder)
         available = acc.Tags().get("tensors", [])
         # SummaryWriter.add_text stores tag "x" as "x/text_summary"
