@@ -1,4 +1,5 @@
-"""benchmarks.compare_runs on real event files: a resumed run's wall time leaves out the gap, a copied run reads its source."""
+"""benchmarks.compare_runs on real event files: a resumed run's wall time leaves out the gap, a copied run
+reads its source."""
 
 from __future__ import annotations
 
