@@ -18,10 +18,10 @@ policy draws its noise from a NumPy generator seeded at construction or through 
 
 Forward pass: a worker evaluates its policy once per env step on a handful of observations, where
 torch's per-operator dispatch costs more than the arithmetic. When the actor's network is a plain
-:class:`~algos.networks.MLP` with tanh or relu hidden layers, the policy therefore keeps a NumPy copy
-of its layers (rebuilt by every :meth:`load_weights`) and evaluates that: the same float32 affine
-maps and activations, equal to the torch module up to float32 rounding (tested). Any other network
-(e.g. the residual head of transfer learning) runs through torch.
+:class:`~algos.networks.MLP` with any of the configurable hidden activations, the policy therefore
+keeps a NumPy copy of its layers (rebuilt by every :meth:`load_weights`) and evaluates that: the same
+float32 affine maps and activations, equal to the torch module up to float32 rounding (tested). Any
+other network (e.g. the residual head of transfer learning) runs through torch.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ class _PolicyBase:
             p.requires_grad_(False)
         self.obs_norm = copy.deepcopy(obs_norm) if obs_norm is not None else None
         self.rng = np.random.default_rng(seed)
-        self._layers: list[tuple[np.ndarray, np.ndarray, str]] | None = None
+        self._layers: list[NumpyLayer] | None = None
         self._refresh()
 
     def _refresh(self) -> None:
@@ -198,12 +198,29 @@ class DeterministicActorPolicy(_PolicyBase):
             return self.actor(self._prep(obs)).numpy().astype(np.float32)
 
 
-_NUMPY_ACTIVATIONS = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+#: one layer of the NumPy forward pass: W^T (in, out), b (out,), (activation name, its parameter)
+NumpyLayer = tuple[np.ndarray, np.ndarray, tuple[str, float]]
 
 
-def numpy_layers(net: nn.Module | None) -> list[tuple[np.ndarray, np.ndarray, str]] | None:
-    """``[(W^T (in, out) float32, b (out,) float32, activation), ...]`` of a plain tanh/relu
-    :class:`~algos.networks.MLP` (the output layer has activation ``""``), else None."""
+def _numpy_activation(act: nn.Module) -> tuple[str, float] | None:
+    """``(name, parameter)`` of a hidden-layer nonlinearity the NumPy forward pass computes, else None."""
+    if type(act) is nn.Tanh:
+        return "tanh", 0.0
+    if type(act) is nn.ReLU:
+        return "relu", 0.0
+    if type(act) is nn.ELU:
+        return "elu", float(act.alpha)
+    if type(act) is nn.LeakyReLU:
+        return "leaky_relu", float(act.negative_slope)
+    if type(act) is nn.SiLU:
+        return "silu", 0.0
+    return None
+
+
+def numpy_layers(net: nn.Module | None) -> list[NumpyLayer] | None:
+    """``[(W^T (in, out) float32, b (out,) float32, (activation, its parameter)), ...]`` of a plain
+    :class:`~algos.networks.MLP` with the activations of :data:`algos.config.ACTIVATIONS` (the output layer
+    has activation ``("", 0.0)``), else None."""
     if type(net) is not MLP:
         return None
     mods = list(net.trunk)
@@ -211,10 +228,11 @@ def numpy_layers(net: nn.Module | None) -> list[tuple[np.ndarray, np.ndarray, st
         return None
     layers = []
     for lin, act in zip(mods[0::2], mods[1::2], strict=True):
-        if type(lin) is not nn.Linear or type(act) not in _NUMPY_ACTIVATIONS:
+        activation = _numpy_activation(act)
+        if type(lin) is not nn.Linear or activation is None:
             return None
-        layers.append((lin, _NUMPY_ACTIVATIONS[type(act)]))
-    layers.append((net.out, ""))
+        layers.append((lin, activation))
+    layers.append((net.out, ("", 0.0)))
     out = []
     for lin, act in layers:
         w = np.ascontiguousarray(lin.weight.detach().cpu().numpy().T, dtype=np.float32)
@@ -224,13 +242,19 @@ def numpy_layers(net: nn.Module | None) -> list[tuple[np.ndarray, np.ndarray, st
     return out
 
 
-def run_numpy_layers(layers: list[tuple[np.ndarray, np.ndarray, str]], x: np.ndarray) -> np.ndarray:
+def run_numpy_layers(layers: list[NumpyLayer], x: np.ndarray) -> np.ndarray:
     """Evaluate :func:`numpy_layers` output on float32 (N, in) inputs."""
-    for w, b, act in layers:
+    for w, b, (act, param) in layers:
         x = x @ w
         x += b
         if act == "tanh":
             np.tanh(x, out=x)
         elif act == "relu":
             np.maximum(x, 0.0, out=x)
+        elif act == "elu":  # x, or alpha (e^x - 1) below 0
+            x = np.where(x > 0.0, x, np.float32(param) * np.expm1(np.minimum(x, 0.0)))
+        elif act == "leaky_relu":
+            x = np.where(x > 0.0, x, np.float32(param) * x)
+        elif act == "silu":  # x sigmoid(x)
+            x = x / (np.float32(1.0) + np.exp(-x))
     return x

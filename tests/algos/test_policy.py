@@ -1,4 +1,5 @@
-"""Worker policies: the NumPy forward pass equals the torch module; other networks fall back to torch."""
+"""Worker policies: the NumPy forward pass equals the torch module for every activation; other networks fall
+back to torch."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from algos.config import NetConfig
+from algos.config import ACTIVATIONS, NetConfig
 from algos.networks import build_deterministic_actor, build_gaussian_policy
 from algos.normalizer import RunningMeanStd
 from algos.policy import DeterministicActorPolicy, GaussianActorPolicy, make_weights
@@ -21,7 +22,7 @@ def _norm(rng) -> RunningMeanStd:
     return norm
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu"])
+@pytest.mark.parametrize("activation", ACTIVATIONS)
 def test_numpy_forward_matches_torch_and_follows_new_weights(activation):
     rng = np.random.default_rng(0)
     torch.manual_seed(0)
