@@ -10,7 +10,7 @@ Subcommands::
     climb submit CONFIG --address http://HOST:8265 [--set KEY=VALUE ...] [--logdir DIR] [--no-wait]
     climb report RUN_OR_SWEEP [--out DIR] [--episodes N] [--slopes ...] [--variants SEEDS] [--no-policy]
     climb sweep CONFIG [--seeds S ...] [--grid KEY=V1,V2 ...] [--set KEY=VALUE ...] [--name NAME]
-                [--address ADDR] [--max-concurrent N] [--scheduler none|asha|pbt] [--metric M]
+                [--address ADDR | --num-cpus N] [--max-concurrent N] [--scheduler none|asha|pbt] [--metric M]
                 [--mutate KEY=V1,V2 ...] [--perturb-steps N] [--resume SWEEP]
     climb configs [show NAME]           list the shipped experiments, or print one (to copy and edit)
     climb envs | climb preview ...      (from climb.cli: list the environments, render a course)
@@ -258,7 +258,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     rows = sw.run_sweep(sweep_dir, configs, trials, address=address, resume=args.resume is not None,
                         max_concurrent=args.max_concurrent, scheduler=args.scheduler, metric=args.metric,
                         grace_steps=args.grace_steps, max_failures=args.max_failures, mutations=mutations,
-                        perturb_steps=args.perturb_steps)
+                        perturb_steps=args.perturb_steps, num_cpus=args.num_cpus)
     for row in rows:
         extra = f"  ({row['error']})" if row["error"] else ""
         print(f"sweep: {row['name']:<24} {row['status']:<8} env_steps={row['env_steps']:.0f} "
@@ -419,6 +419,9 @@ def _add_sweep_parser(sub) -> None:
                    help="Ray cluster to join ('auto' or HOST:PORT; default: RAY_ADDRESS, else embedded Ray)")
     p.add_argument("--max-concurrent", type=int, default=0,
                    help="at most this many trials at once (default 0: as many as the cluster holds)")
+    p.add_argument("--num-cpus", type=int, default=None,
+                   help="logical CPUs of the embedded Ray (default: the machine's); more than the cores runs "
+                        "more trials at once, each slower (no --address)")
     p.add_argument("--scheduler", default="none", choices=["none", "asha", "pbt"],
                    help="asha: stop trials that trail the others at the same env step; pbt: population-based "
                         "training, the trailing trials copy a leading one's state and go on with its "

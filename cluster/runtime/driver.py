@@ -157,22 +157,46 @@ def train_prepared(setup: RunSetup, address: str | None = None, progress: bool =
             ray.shutdown()
 
 
-def init_ray(cfg: ExperimentConfig, address: str | None) -> bool:
-    """Connect to / start Ray; returns True when this call did it (and must shut it down)."""
+def init_ray(cfg: ExperimentConfig, address: str | None, num_cpus: int | None = None) -> bool:
+    """Connect to / start Ray; returns True when this call did it (and must shut it down).
+
+    ``num_cpus``: the embedded Ray's logical CPUs (:func:`check_num_cpus`); None: the machine's, and at least
+    what ``cfg``'s run takes."""
     if ray.is_initialized():
         return False
     address = address or os.environ.get("RAY_ADDRESS") or None
+    check_num_cpus(cfg, address, num_cpus)
     if address:
         if address == "auto":
             check_one_cluster()
         ray.init(address=address, log_to_driver=True)
     else:
-        need = cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
+        need = math.ceil(cpus_needed(cfg))
         # address="local": a new embedded instance even when another Ray runs on this machine (a `ray start`
         # head, another run); without it ray.init() would join that one
-        ray.init(address="local", num_cpus=int(max(os.cpu_count() or 1, math.ceil(need))),
+        ray.init(address="local", num_cpus=num_cpus or int(max(os.cpu_count() or 1, need)),
                  include_dashboard=False, log_to_driver=True)
     return True
+
+
+def cpus_needed(cfg: ExperimentConfig) -> float:
+    """The CPUs one run of ``cfg`` reserves: its workers' and the learner's one."""
+    return cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
+
+
+def check_num_cpus(cfg: ExperimentConfig, address: str | None, num_cpus: int | None) -> None:
+    """``--num-cpus`` sizes an embedded Ray (more logical CPUs than cores lets runs that mostly wait share
+    them); it must hold one run of ``cfg``, and a cluster joined at ``address`` has its nodes' CPUs."""
+    if num_cpus is None:
+        return
+    if address:
+        raise ValueError(f"--num-cpus {num_cpus} sizes the embedded Ray; the cluster at {address} has its "
+                         f"nodes' CPUs (leave --num-cpus out, or --address)")
+    need = math.ceil(cpus_needed(cfg))
+    if num_cpus < need:
+        raise ValueError(f"--num-cpus: {num_cpus} is outside [{need}, inf): one run takes {need} CPUs "
+                         f"(workers.num_workers {cfg.workers.num_workers} x workers.cpus_per_worker "
+                         f"{cfg.workers.cpus_per_worker:g}, and 1 for the learner)")
 
 
 def check_one_cluster() -> None:

@@ -56,7 +56,7 @@ from cluster.config.sections import ExperimentConfig
 from cluster.outputs.checkpoint import latest_checkpoint
 from cluster.outputs.run_folder import write_run_config
 from cluster.runtime.backend import PlacementGroupBackend
-from cluster.runtime.driver import init_ray, train
+from cluster.runtime.driver import check_num_cpus, cpus_needed, init_ray, train
 
 __all__ = ["PBT_DIR", "SCHEDULERS", "TUNE_STATE", "Trial", "parse_grid", "plan_trials", "run_sweep",
            "sweep_configs", "train_trial", "trial_bundles"]
@@ -246,7 +246,7 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
               address: str | None = None, resume: bool = False, max_concurrent: int = 0,
               scheduler: str = "none", metric: str = "level_mean", grace_steps: int = 0,
               max_failures: int = 2, verbose: int = 1, mutations: Mapping[str, Sequence[str]] | None = None,
-              perturb_steps: int = 0) -> list[dict[str, Any]]:
+              perturb_steps: int = 0, num_cpus: int | None = None) -> list[dict[str, Any]]:
     """Run (or, ``resume``, restore and finish) the sweep's trials on Ray Tune; one result per trial.
 
     Args:
@@ -260,6 +260,8 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
         mutations, perturb_steps: ``pbt`` only: the config fields PBT mutates and their values (YAML text,
             as for ``--set``), and how many env steps apart it perturbs (0: a tenth of the total).
         max_failures: retries of a failed trial (each continues from its run folder's checkpoint).
+        num_cpus: the embedded Ray's logical CPUs (None: the machine's, at least the largest trial's); more
+            than the cores runs more trials at once, each slower (their learners wait while workers collect).
 
     Returns:
         ``[{"name", "run_dir", "status", "error", **last metrics}]`` in the plan's order (``status``: see
@@ -272,9 +274,13 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
         if not tune.Tuner.can_restore(str(state)):
             raise ValueError(f"--resume {sweep_dir}: no Ray Tune state ({TUNE_STATE}/) to restore here")
         specs = json.loads((sweep_dir / "sweep.json").read_text())["trials"]
+        largest = max((config_from_dict(s["config"]) for s in specs), key=cpus_needed)
     else:
+        largest = max(configs, key=cpus_needed)
+    check_num_cpus(largest, address or os.environ.get("RAY_ADDRESS") or None, num_cpus)
+    if not resume:
         specs = _write_plan(sweep_dir, configs, trials, scheduler, metric, mutations or {})
-    started_ray = init_ray(max((config_from_dict(s["config"]) for s in specs), key=_cpus_needed), address)
+    started_ray = init_ray(largest, address, num_cpus)
     try:
         if resume:
             tuner = tune.Tuner.restore(str(state), trainable=_trainable(specs), resume_unfinished=True,
@@ -288,10 +294,6 @@ def run_sweep(sweep_dir: Path, configs: Sequence[ExperimentConfig] = (), trials:
             ray.shutdown()
     results = {Path(r.path).name: r for r in grid if r.path}
     return [_result_row(results.get(spec["name"]), spec) for spec in specs]
-
-
-def _cpus_needed(cfg: ExperimentConfig) -> float:
-    return cfg.workers.num_workers * cfg.workers.cpus_per_worker + 1
 
 
 def _write_plan(sweep_dir: Path, configs, trials, scheduler: str, metric: str,

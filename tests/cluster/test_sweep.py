@@ -99,6 +99,11 @@ def test_sweep_usage_errors_are_one_line(tmp_path, capsys):
     (tmp_path / "taken").mkdir()
     assert main(["sweep", str(cfg), "--logdir", str(tmp_path), "--name", "taken"]) == 2
     assert "already exists" in capsys.readouterr().err
+    assert main(["sweep", str(cfg), "--logdir", str(tmp_path), "--num-cpus", "1"]) == 2
+    assert "--num-cpus: 1 is outside [2, inf): one run takes 2 CPUs" in capsys.readouterr().err
+    assert main(["sweep", str(cfg), "--logdir", str(tmp_path), "--num-cpus", "4",
+                 "--address", "10.0.0.1:6379"]) == 2
+    assert "--num-cpus 4 sizes the embedded Ray" in capsys.readouterr().err
     assert not any(tmp_path.glob("*/sweep.json"))
 
 
@@ -172,21 +177,16 @@ def test_interrupted_sweep_resumes_its_unfinished_trial_from_the_checkpoint(tmp_
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutated_settings(tmp_path, capsys):
-    """Two trials at once (a Ray with 4 logical CPUs), PBT after every iteration (256 env steps) on the
-    episode return: the trailing one copies the leading one's newest checkpoint into its own folder
-    (``pbt/``), goes on from there with the mutated settings in its config.yaml, and both end at the total.
-    (Tune's asynchronous PBT compares a trial with the others' scores at their own last perturbation, so
-    the later of the two at each step decides; seven chances make a round with no copy at all unlikely.)"""
-    import ray
-
-    cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 2048, "steps_per_iteration": 256}})
-    ray.init(num_cpus=4, include_dashboard=False)
-    try:
-        code = main(["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path), "--name", "sw",
-                     "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps", "256",
-                     "--mutate", "algo.ent_coef=0.0,0.01,0.02"])
-    finally:
-        ray.shutdown()
+    """Two trials at once (an embedded Ray with 4 logical CPUs, ``--num-cpus``), PBT every second iteration
+    (512 env steps) on the episode return: the trailing one copies the leading one's newest checkpoint into
+    its own folder (``pbt/``), goes on from there with the mutated settings in its config.yaml, and both end
+    at the total. (Tune's asynchronous PBT compares a trial only with the others still running, at their own
+    last perturbation: a trial that starts late may find the other finished, so each runs 16 iterations, and
+    seven chances make a round with no copy at all unlikely.)"""
+    cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 4096, "steps_per_iteration": 256}})
+    code = main(["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path), "--name", "sw",
+                 "--num-cpus", "4", "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps",
+                 "512", "--mutate", "algo.ent_coef=0.0,0.01,0.02"])
     out = capsys.readouterr().out
     assert code == 0, out[-3000:]
     sweep = tmp_path / "sw"
@@ -200,7 +200,7 @@ def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutat
         assert donor in ("seed=0", "seed=1") and donor != trial
     for run in runs:
         state = load_checkpoint(run)
-        assert state["counters"]["total_steps"] == 2048
+        assert state["counters"]["total_steps"] == 4096
         ent = yaml.safe_load((run / "config.yaml").read_text())["algo"]["ent_coef"]
         assert ent in (0.0, 0.01, 0.02)
     exploited = copied[0].parents[1]
