@@ -163,7 +163,10 @@ class TrainConfig:
     """Learner device: ``cpu`` or ``cuda`` (falls back to cpu with a warning when no GPU exists)."""
     learner_threads: int = 1
     """torch intra-op threads of the learner. 1 suits TRPO (workers use the cores); DDPG is learner-bound
-    (one gradient step per env step), so a machine with a spare core should give it 2."""
+    (one gradient step per env step), so a machine with a spare core should give it 2, and so may PPO with
+    large networks (its workers wait during the update: 512-256-128 on 2 cores, 1.7 s -> 1.1-1.6 s). Only
+    on a machine the run has to itself: with other work on the cores, threads wait for each other (the same
+    update took 8-10 s with 2 threads beside a sweep)."""
 
     def __post_init__(self) -> None:
         check_range("total_steps", self.total_steps, 1, None)
