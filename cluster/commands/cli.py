@@ -266,12 +266,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
               f"eval_max_level_climbed={row['eval_max_level_climbed']:.3g}{extra}")
     print(f"climb: report over the trials: climb report {sweep_dir}; curves: tensorboard --logdir "
           f"{sweep_dir}")
-    if all(row["status"] == "finished" for row in rows):
+    if sweep_done(rows, args.scheduler):
         return 0
-    if args.scheduler in ("asha", "pbt") and all(row["status"] in ("finished", "unfinished") for row in rows):
-        return 0  # the scheduler stopped the trials it did not finish
     print(f"climb: continue with: climb sweep --resume {sweep_dir}", file=sys.stderr)
     return 1
+
+
+def sweep_done(rows: list[dict[str, Any]], scheduler: str) -> bool:
+    """Whether a sweep's trials are done: each finished, or (ASHA) stopped by the scheduler. PBT stops
+    none (it copies and mutates), so an unfinished trial there means the sweep was interrupted."""
+    if all(row["status"] == "finished" for row in rows):
+        return True
+    return scheduler == "asha" and all(row["status"] in ("finished", "unfinished") for row in rows)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -368,7 +368,7 @@ def _yaml_text(value: Any) -> str:
 
 def _result_row(result, trial: dict[str, Any]) -> dict[str, Any]:
     """A trial's row: ``status`` is ``finished`` (its total reached), ``error``, ``unfinished`` (stopped by
-    the scheduler, or by an interruption: ``--resume`` runs those on) or ``not started``."""
+    ASHA, or by an interruption: ``--resume`` runs those on) or ``not started``."""
     reported = (result.metrics or {}) if result is not None else {}
     metrics = {k: float(reported.get(k, math.nan)) for k in ("env_steps", *METRICS)}
     total = trial["config"]["train"]["total_steps"]

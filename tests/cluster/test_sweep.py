@@ -208,6 +208,15 @@ def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutat
     assert f"sweep: {exploited.name}" in out and "finished" in out
 
 
+def test_an_interrupted_pbt_sweep_is_not_done_but_trials_asha_stopped_are():
+    from cluster.commands.cli import sweep_done
+
+    rows = [{"status": "finished"}, {"status": "unfinished"}]
+    assert sweep_done(rows, "asha") and not sweep_done(rows, "pbt") and not sweep_done(rows, "none")
+    assert sweep_done([{"status": "finished"}] * 2, "pbt")
+    assert not sweep_done([{"status": "finished"}, {"status": "error"}], "asha")
+
+
 def test_pbt_settings_are_checked_before_any_trial(tmp_path, capsys):
     cfg = write_config(tmp_path, TINY_PPO)
     base = ["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path)]
