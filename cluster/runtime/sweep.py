@@ -25,8 +25,8 @@ others' at the same step, after ``grace_steps``; without one every trial runs to
 ``pbt`` (Tune's ``PopulationBasedTraining`` on ``env_steps``): every ``perturb_steps`` env steps the trials
 in the bottom quarter by ``metric`` copy the whole state of one in the top quarter (its newest checkpoint:
 weights, optimizer, normalizer, curriculum levels) and go on with its settings, mutated: each ``--mutate KEY``
-resampled from its values or moved to a neighbouring one. A trial reports its checkpoints to Tune as it
-writes them (``checkpoint.every`` sets how fresh a copied state is); a trial that copies another continues in
+resampled from its values or moved to a neighbouring one. A trial hands Tune its newest checkpoint with
+every report (``checkpoint.every`` sets how fresh a copied state is); a trial that copies another continues in
 its own run folder from the copied checkpoint (its newer checkpoints are set aside, the copy is kept as
 ``pbt/from-<trial>-<file>``, and its ``config.yaml`` gets the mutated settings; TensorBoard draws its curve
 on from the copied step). What each trial reports after every iteration:
@@ -211,10 +211,15 @@ def _handed_checkpoint(run_dir: Path) -> Path | None:
 
 
 def _report(run, with_checkpoint: bool) -> None:
-    """``Run.progress_metrics`` to Tune; with the checkpoint the run has just written, when it has (PBT)."""
+    """``Run.progress_metrics`` to Tune; for PBT with the run's newest checkpoint, at every report.
+
+    PBT takes a leading trial's state from the result of the report at which it perturbs (Tune's
+    function trainables "save" by handing back their last report), so a report without a checkpoint
+    there is a skipped exploit ("no checkpoint for trial ..."): each report carries the newest one,
+    up to ``checkpoint.every`` iterations old."""
     metrics = run.progress_metrics()
     written = run.last_checkpoint
-    if not with_checkpoint or written is None or run.saved_iteration != run.counters.iteration:
+    if not with_checkpoint or written is None:
         tune.report(metrics)
         return
     with tempfile.TemporaryDirectory() as folder:

@@ -183,7 +183,9 @@ def test_pbt_trailing_trial_continues_from_a_leading_one_s_checkpoint_with_mutat
     at the total. (Tune's asynchronous PBT compares a trial only with the others still running, at their own
     last perturbation: a trial that starts late may find the other finished, so each runs 16 iterations, and
     seven chances make a round with no copy at all unlikely.)"""
-    cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 4096, "steps_per_iteration": 256}})
+    # checkpoints every third iteration, perturbations every second: the leader's newest goes with each report
+    cfg = write_config(tmp_path, {**TINY_PPO, "train": {"total_steps": 4096, "steps_per_iteration": 256},
+                                  "checkpoint": {"every": 3, "keep": 2}})
     code = main(["sweep", str(cfg), "--seeds", "0", "1", "--logdir", str(tmp_path), "--name", "sw",
                  "--num-cpus", "4", "--scheduler", "pbt", "--metric", "episode_return", "--perturb-steps",
                  "512", "--mutate", "algo.ent_coef=0.0,0.01,0.02"])
