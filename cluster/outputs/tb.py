@@ -71,8 +71,8 @@ def _after_the_newest_event_file(run_dir: Path) -> None:
     and counter as text (".10" before ".9"), so a resume's purge could be read before the events it purges.
     A resume within a second of the last start happens only in tests; it costs them at most a second.
     """
-    seconds = [int(p.name.split(".")[3]) for p in run_dir.glob("events.out.tfevents.*")
-               if len(p.name.split(".")) > 3 and p.name.split(".")[3].isdigit()]
+    fields = (p.name.split(".") for p in run_dir.glob("events.out.tfevents.*"))
+    seconds = [int(f[3]) for f in fields if len(f) > 3 and f[3].isdigit()]
     if seconds and (wait := max(seconds) + 1 - time.time()) > 0:
         time.sleep(wait)
 
